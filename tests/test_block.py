@@ -1,0 +1,94 @@
+"""IPANC_BLK scanned like a PLC: truth tables over consecutive scans."""
+
+import pytest
+
+from hil.block import IpancBlock, RTrig
+
+
+def test_r_trig():
+    trig = RTrig()
+    assert [trig(x) for x in (False, True, True, False, True, False)] == [
+        False, True, False, False, True, False]
+
+
+# One row per scan: (EN, u1, lF, Reset, Refresh) -> (ENO, uE, uE_Signaled).
+# uE values by hand from Eq. (8) with lF = 1: uE' = (u1 + uE) / 2 on the 0..100 scale.
+SCANS = [
+    ((True, 100, 100, False, False), (True, 50.0, 0.0)),    # nothing happens, reset value
+    ((True, 100, 100, False, True), (True, 75.0, 0.0)),     # Refresh edge: one step
+    ((True, 100, 100, False, True), (True, 75.0, 0.0)),     # Refresh held: no new edge
+    ((True, 100, 100, False, False), (True, 75.0, 0.0)),
+    ((True, 100, 100, False, True), (True, 87.5, 0.0)),     # second pulse
+    ((True, 100, 100, False, False), (True, 87.5, 0.0)),    # edge memory now 0
+    ((False, 100, 100, False, False), (False, 87.5, 0.0)),  # EN = 0: ENO = 0, outputs held
+    ((False, 100, 100, False, True), (False, 87.5, 0.0)),   # pulse while disabled: not executed
+    ((True, 100, 100, False, True), (True, 93.75, 0.0)),    # enabled with Refresh high: the
+                                                            # edge memory still says 0
+    ((True, 0, 100, False, False), (True, 93.75, 0.0)),     # u1 changes alone: nothing
+    ((True, 0, 100, False, True), (True, 46.875, 0.0)),     # unlearning step with u1 = 0
+    ((True, 0, 100, True, False), (True, 50.0, 0.0)),       # Reset pulse: uE = 50
+    ((True, 0, 100, True, True), (True, 25.0, 0.0)),        # Reset held (no edge), Refresh
+                                                            # edge: the step happens
+]
+
+
+def test_truth_table_over_scans():
+    block = IpancBlock()
+    for n, (inputs, expected) in enumerate(SCANS):
+        out = block.scan(*inputs)
+        assert (out.eno, out.ue, out.ue_signaled) == expected, f"scan {n}: {inputs}"
+
+
+def test_reset_dominates_refresh_in_the_same_scan():
+    block = IpancBlock()
+    block.scan(True, 100, 100, False, True)
+    out = block.scan(True, 100, 100, True, True)  # both edges: reset wins, no step
+    assert out.ue == 50.0
+    out = block.scan(True, 100, 100, False, False)
+    assert out.ue == 50.0
+
+
+def test_signaled_when_learning_is_complete():
+    """lF = 100, u1 = 100 from 50: 100 - uE = 50 / 2^k. Within 0.1 first at k = 9
+    (0.0977), and the last step moved it 0.0977 < 0.1 too."""
+    block = IpancBlock(signal_tolerance=0.1)
+    signals = []
+    for _ in range(10):
+        block.scan(True, 100, 100, False, True)
+        signals.append(block.scan(True, 100, 100, False, False).ue_signaled)
+    assert signals == [0.0] * 8 + [100.0, 100.0]
+
+
+def test_signaled_after_unlearning():
+    block = IpancBlock(signal_tolerance=0.1)
+    for _ in range(9):
+        block.scan(True, 0, 100, False, True)
+        out = block.scan(True, 0, 100, False, False)
+    assert out.ue_signaled == 100.0
+    out = block.scan(True, 0, 100, True, False)  # Reset clears the signal
+    assert (out.ue, out.ue_signaled) == (50.0, 0.0)
+
+
+@pytest.mark.parametrize(("u1", "lf"), [(101, 100), (-1, 100), (50, 0), (50, 120),
+                                        (float("nan"), 100), (50, float("nan"))])
+def test_bad_parameters_give_eno_0_and_no_step(u1, lf):
+    block = IpancBlock()
+    out = block.scan(True, u1, lf, False, True)
+    assert (out.eno, out.ue) == (False, 50.0)
+    # the held pulse does not fire once the parameters are good again
+    assert block.scan(True, 100, 100, False, True).ue == 50.0
+
+
+def test_learning_factor_on_the_0_to_100_scale():
+    """lF = 50: uE' = (u1 - (100 - uE) * 0.5 + 100) / 2 -> from 50 with u1 = 100: 87.5."""
+    block = IpancBlock()
+    assert block.scan(True, 100, 50, False, True).ue == pytest.approx(87.5)
+
+
+def test_compensated_block_learns_any_pattern_with_any_lf():
+    block = IpancBlock(compensated=True)
+    for _ in range(30):
+        block.scan(True, 30, 40, False, True)
+        out = block.scan(True, 30, 40, False, False)
+    assert out.ue == pytest.approx(30.0, abs=1e-6)
+    assert out.ue_signaled == 100.0

@@ -1,0 +1,117 @@
+"""The ``hil cascade``, ``hil paper`` and ``hil bench cells`` commands, run as subprocesses."""
+
+import csv
+import io
+import json
+import subprocess
+import sys
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from conftest import decimals, printed_table
+
+HIL = [sys.executable, "-m", "hil.cli"]
+
+
+def hil(*args, timeout=120):
+    return subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_cascade_csv_layout_and_values():
+    r = hil("cascade", "--cells", "2", "--initial", "0", "--patterns", "1:3,0.5")
+    assert r.returncode == 0, r.stderr
+    rows = list(csv.reader(io.StringIO(r.stdout)))
+    assert rows[0] == ["iteration", "pattern", "cell1", "cell2"]
+    assert rows[1][:2] == ["0", ""]
+    assert [row[0] for row in rows[1:]] == ["0", "1", "2", "3", "4"]
+    assert [row[1] for row in rows[2:]] == ["1", "1", "1", "0.5"]
+    # every value with at least 8 decimals
+    assert all(decimals(v) >= 8 for row in rows[1:] for v in row[2:])
+    # by hand, lF = 1: c1 = (p + c1)/2, c2 = (c1' + c2)/2
+    expected = [(0.5, 0.25), (0.75, 0.5), (0.875, 0.6875), (0.6875, 0.6875)]
+    for row, (c1, c2) in zip(rows[2:], expected, strict=True):
+        assert (float(row[2]), float(row[3])) == (c1, c2)
+
+
+def test_cascade_reproduces_table2_from_the_reset_state():
+    """design.md: the first printed 0.5 is the reset state followed by 9 steps of pattern 0."""
+    r = hil("cascade", "--cells", "1", "--patterns", "0:9,1:10,0.4:10,0.8:10,1:10")
+    assert r.returncode == 0, r.stderr
+    outputs = [float(row[2]) for row in list(csv.reader(io.StringIO(r.stdout)))[1:]]
+    printed = printed_table("table2.csv")
+    flat = [printed[i][c] for c in range(1, 6) for i in range(10)]
+    for value, text in zip(outputs, flat, strict=True):
+        assert abs(value - float(text)) < 10.0 ** -decimals(text)
+
+
+def test_cascade_with_learning_factor():
+    r = hil("cascade", "--cells", "1", "--lf", "0.5", "--patterns", "1")
+    # Eq. (8): (1 - (1 - 0.5) * 0.5 + 1) / 2 = 0.875
+    assert float(r.stdout.splitlines()[2].split(",")[2]) == float(Fraction(7, 8))
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--cells", "2", "--patterns", "0:10,x:3"], "'x:3'"),
+        (["--cells", "2", "--patterns", "1.5"], "'1.5'"),
+        (["--cells", "2", "--patterns", "0.5:0"], "'0.5:0'"),
+        (["--cells", "2", "--patterns", "0.5:two"], "'two'"),
+        (["--cells", "0", "--patterns", "1"], "--cells 0"),
+        (["--cells", "2", "--lf", "0", "--patterns", "1"], "--lf 0.0"),
+        (["--cells", "2", "--initial", "2", "--patterns", "1"], "--initial 2.0"),
+        (["--cells", "two", "--patterns", "1"], "--cells"),
+        (["--cells", "2"], "--patterns"),
+    ],
+)
+def test_cascade_bad_arguments_one_line_exit_2(args, needle):
+    r = hil("cascade", *args)
+    assert r.returncode == 2
+    assert r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_paper_writes_tables_figures_and_explains_the_slip(tmp_path):
+    r = hil("paper", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "Table 2: 50 of 50 printed values reproduced" in r.stdout
+    assert "Table 3/4: 24 of 48" in r.stdout
+    assert "row 5 cell2: printed 0.84375, Eq. (8) 0.81250000" in r.stdout
+    assert r.stdout.count("explained by the slip") == 24
+    assert "NOT explained" not in r.stdout
+    assert "4 linear, 2 high, 4 medium, 6 low" in r.stdout
+    table3 = list(csv.reader((tmp_path / "table3.csv").open()))
+    assert float(table3[5][3]) == 0.8125  # row 5 cell 2 by Eq. (8)
+    table2 = list(csv.reader((tmp_path / "table2.csv").open()))
+    assert len(table2) == 11 and float(table2[10][1]) == 2.0**-10
+
+
+def test_paper_figures_are_real_plots(tmp_path):
+    import matplotlib.image
+
+    r = hil("paper", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    names = ["figure3", "figure4", "figure5b", "figure10_linear", "figure11_high",
+             "figure12_medium", "figure13_low"]
+    for name in names:
+        img = matplotlib.image.imread(tmp_path / f"{name}.png")
+        h, w = img.shape[:2]
+        assert w >= 600 and h >= 300, name
+        # a plot, not a blank canvas: many distinct colours and a fair share of non-white pixels
+        rgb = img[..., :3]
+        non_white = np.mean(np.any(rgb < 0.95, axis=-1))
+        assert non_white > 0.03, name
+        assert len(np.unique((rgb * 255).astype(int).reshape(-1, 3), axis=0)) > 50, name
+
+
+def test_bench_cells_json():
+    r = hil("bench", "cells", "--json", "--quick", timeout=300)
+    assert r.returncode == 0, r.stderr
+    figures = json.loads(r.stdout)
+    for key in ("net8_step_us", "step_1e6_ratio", "net8_python_step_us"):
+        assert figures[key] > 0
+    assert figures["step_1e6_allocations_of_size_n"] == 0

@@ -1,0 +1,1 @@
+"""Emulators, the paper reproduction, benchmarks and the vcan VM harness."""

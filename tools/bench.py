@@ -1,0 +1,19 @@
+"""``hil bench``: benchmarks that print measured figures next to a baseline from the same run."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+BENCHES = {"cells": "tools.bench_cells"}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("which", choices=sorted(BENCHES), help="what to measure")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--quick", action="store_true", help="fewer repetitions (for smoke tests)")
+
+
+def run(args: argparse.Namespace) -> int:
+    result: int = importlib.import_module(BENCHES[args.which]).run(args)
+    return result
