@@ -20,9 +20,11 @@ class _Parser(argparse.ArgumentParser):
 
 # subcommand -> (module, help). The module defines add_arguments(parser) and run(args) -> int.
 COMMANDS = {
+    "run": ("hil.run_cmd", "run the bridge: demonstration, learning, imitation"),
     "cascade": ("hil.cascade_cmd", "step a cascade of cells through patterns, print CSV"),
     "paper": ("tools.paper", "reproduce the paper's tables and figures"),
     "bench": ("tools.bench", "benchmarks that print measured figures"),
+    "emulate": ("tools.s7_emulator", "run an emulated S7-1500 IO image with the gantry plant"),
 }
 
 

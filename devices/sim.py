@@ -1,0 +1,39 @@
+"""The gantry in process: the emulated station without a fieldbus, for virtual-time runs.
+
+``advance(seconds)`` steps the plant; the virtual clock calls it between cycles, so a run goes as
+fast as the CPU allows and is the same every time for the same seed. ``read``/``write`` give and
+take the same named image as the S7 emulator serves over Modbus/TCP.
+"""
+
+from __future__ import annotations
+
+from devices.base import Device
+from hil.image import InputImage, OutputImage
+from hil.profile import Profile
+from tools.station import Station
+
+
+class SimDevice(Device):
+    def __init__(self, profile: Profile) -> None:
+        super().__init__()
+        self.station = Station(profile)
+        self._step_s = profile.plant.step_s
+        self._owed = 0.0
+
+    def advance(self, seconds: float) -> None:
+        """Step the plant by ``seconds`` of plant time (in whole plant steps)."""
+        self._owed += seconds
+        steps = int(self._owed / self._step_s + 1e-9)
+        self._owed -= steps * self._step_s
+        for _ in range(steps):
+            self.station.step()
+
+    def _read(self) -> InputImage:
+        return self.station.image()
+
+    def _write(self, outputs: OutputImage) -> None:
+        self.station.write(outputs)
+
+    def _on_deactivate(self) -> None:
+        self.station.command(dict.fromkeys(
+            ("x_extend", "x_retract", "y_extend", "y_retract", "z_down"), False))

@@ -1,0 +1,198 @@
+"""The cycle: absolute deadlines, sleep-then-spin wake-up, missed-slot policy, watchdog, stats.
+
+Slot k starts at ``t0 + k * period`` on the monotonic clock. The loop sleeps until ``spin_s``
+before the deadline and spins the rest (on these machines: wake-up lateness p50 0.2 us against
+40-100 us for sleep alone), with the thread's timer slack lowered to 1 ns. When a cycle ends
+after the start of the next slot (the host stole the CPU, an I/O timeout), the loop does not try
+to catch up: it skips to the next slot still in the future and counts every skipped slot; the
+program sees the slot number, so its timers stay true to real time.
+
+The watchdog trips after ``max_consecutive_overruns`` overruns in a row or one cycle longer
+than ``max_cycle_s``: the loop then writes the safe outputs and tells the program, which moves
+to FAULT.
+
+In virtual time (``VirtualClock``) the same loop runs without waiting: the clock jumps to each
+deadline and advances the in-process plant by the time that passed.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+PR_SET_TIMERSLACK = 29
+
+
+def lower_timer_slack(nanoseconds: int = 1) -> bool:
+    """prctl(PR_SET_TIMERSLACK): sleeps of this thread end closer to when they were asked to."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return bool(libc.prctl(PR_SET_TIMERSLACK, nanoseconds, 0, 0, 0) == 0)
+    except (OSError, AttributeError):
+        return False
+
+
+class Clock(Protocol):
+    def now(self) -> float: ...
+
+    def wait_until(self, deadline: float) -> None: ...
+
+
+class RealClock:
+    """The monotonic clock; ``wait_until`` sleeps, then spins the last ``spin_s``."""
+
+    def __init__(self, spin_s: float = 200e-6) -> None:
+        self.spin_s = spin_s
+        self.timer_slack_lowered = lower_timer_slack()
+
+    def now(self) -> float:
+        return time.perf_counter()
+
+    def wait_until(self, deadline: float) -> None:
+        clock = time.perf_counter
+        remaining = deadline - clock() - self.spin_s
+        if remaining > 0:
+            time.sleep(remaining)
+        while clock() < deadline:
+            pass
+
+
+class VirtualClock:
+    """Time that only moves when the loop waits; ``on_advance(dt)`` steps the world."""
+
+    def __init__(self, on_advance: Callable[[float], None] | None = None) -> None:
+        self.t = 0.0
+        self.on_advance = on_advance
+
+    def now(self) -> float:
+        return self.t
+
+    def wait_until(self, deadline: float) -> None:
+        if deadline > self.t:
+            dt = deadline - self.t
+            self.t = deadline
+            if self.on_advance is not None:
+                self.on_advance(dt)
+
+
+class Samples:
+    """The last ``capacity`` values of a per-cycle figure, in a preallocated ring."""
+
+    def __init__(self, capacity: int = 1 << 16) -> None:
+        self._data: npt.NDArray[np.float64] = np.zeros(capacity)
+        self._n = 0
+        self.max = 0.0
+
+    def add(self, value: float) -> None:
+        self._data[self._n % len(self._data)] = value
+        self._n += 1
+        if value > self.max:
+            self.max = value
+
+    @property
+    def count(self) -> int:
+        return self._n
+
+    def values(self) -> npt.NDArray[np.float64]:
+        return self._data[: min(self._n, len(self._data))]
+
+    def percentile(self, q: float) -> float:
+        v = self.values()
+        return float(np.percentile(v, q)) if v.size else 0.0
+
+
+@dataclass
+class Schedule:
+    """Slot bookkeeping: which slot is next, and what was skipped or late."""
+
+    period: float
+    start: float
+    slot: int = 0
+    skipped: int = 0
+    overruns: int = 0
+    consecutive_overruns: int = 0
+
+    def deadline(self) -> float:
+        return self.start + self.slot * self.period
+
+    def finish(self, end: float) -> int:
+        """Close the current slot at time ``end``; return the slots skipped.
+
+        Ending after the next slot began is an overrun: the loop goes on with the first slot
+        whose start is still ahead of ``end``.
+        """
+        if end <= self.deadline() + self.period:
+            self.consecutive_overruns = 0
+            self.slot += 1
+            return 0
+        self.overruns += 1
+        self.consecutive_overruns += 1
+        k = math.ceil((end - self.start) / self.period)
+        skipped = k - self.slot - 1
+        self.slot = k
+        self.skipped += skipped
+        return skipped
+
+
+class CycleStats:
+    """Per-cycle figures of a run (microseconds in the report)."""
+
+    def __init__(self) -> None:
+        self.lateness = Samples()
+        self.io = Samples()
+        self.work = Samples()
+        self.cycles = 0
+
+    def report(self, schedule: Schedule) -> dict[str, float]:
+        us = 1e6
+        return {
+            "cycles": self.cycles,
+            "slots": schedule.slot,
+            "skipped_slots": schedule.skipped,
+            "overruns": schedule.overruns,
+            "lateness_p50_us": self.lateness.percentile(50) * us,
+            "lateness_p99_us": self.lateness.percentile(99) * us,
+            "lateness_max_us": self.lateness.max * us,
+            "io_p50_us": self.io.percentile(50) * us,
+            "io_p99_us": self.io.percentile(99) * us,
+            "io_max_us": self.io.max * us,
+            "cycle_p50_us": self.work.percentile(50) * us,
+            "cycle_max_us": self.work.max * us,
+        }
+
+
+@dataclass(frozen=True)
+class WatchdogConfig:
+    max_consecutive_overruns: int
+    max_cycle_s: float
+
+
+class Watchdog:
+    def __init__(self, config: WatchdogConfig) -> None:
+        self.config = config
+        self.tripped: str | None = None
+
+    def check(self, schedule: Schedule, cycle_s: float) -> str | None:
+        """Return the reason the first time a limit is passed."""
+        if self.tripped is not None:
+            return None
+        c = self.config
+        if schedule.consecutive_overruns >= c.max_consecutive_overruns:
+            self.tripped = f"cycle watchdog: {schedule.consecutive_overruns} overruns in a row"
+        elif cycle_s > c.max_cycle_s:
+            self.tripped = (f"cycle watchdog: one cycle took {cycle_s * 1000:.1f} ms "
+                            f"(limit {c.max_cycle_s * 1000:g} ms)")
+        else:
+            return None
+        return self.tripped
+
+    def rearm(self) -> None:
+        self.tripped = None

@@ -1,0 +1,225 @@
+"""``hil run``: the bridge. Demonstration, learning and imitation on the profile's station.
+
+With no arguments: the default profile, the S7 emulator started as a child process on a port
+the OS chooses, Modbus/TCP on 127.0.0.1, an embedded Zenoh router on 127.0.0.1, the journal and
+plots under ``out/run``. Exit status 0 when the process completed, 1 when it ended in a fault
+or ran out of time, 2 for bad arguments or a bad profile, 130 after Ctrl-C (valves left safe).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from hil import profile as profile_mod
+from hil.cycle import RealClock, VirtualClock
+from hil.errors import UserError
+from hil.journal import Journal
+from hil.lfd import Phase, Program
+from hil.profile import Profile
+from hil.runtime import Runtime
+
+EMULATOR_START_TIMEOUT_S = 20.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", default=str(profile_mod.DEFAULT_PROFILE),
+                        help="station profile (default: profiles/gantry-emulated.toml)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a profile value, e.g. lfd.imitation=closed_loop")
+    parser.add_argument("--station", help="station name in the key space hil/<station>/...")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                        help="Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447")
+    parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                        help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:0")
+    parser.add_argument("--virtual", action="store_true",
+                        help="in-process plant in virtual time, as fast as the CPU allows")
+    parser.add_argument("--out", type=Path, default=Path("out/run"),
+                        help="folder for the journal, summary and plots (out/run)")
+    parser.add_argument("--timeout", type=float, default=300.0,
+                        help="end the run after this many seconds of run time (300)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def overrides(args: argparse.Namespace) -> list[str]:
+    result = list(args.set)
+    if args.station:
+        result.append(f"station.name={json.dumps(args.station)}")
+    if args.connect:
+        result.append(f"telemetry.connect={json.dumps(args.connect)}")
+        result.append(f"telemetry.listen={json.dumps(args.listen)}")
+        result.append('telemetry.mode="peer"' if args.listen else 'telemetry.mode="client"')
+    elif args.listen:
+        result.append(f"telemetry.listen={json.dumps(args.listen)}")
+    if args.virtual:
+        result.append('station.device="sim"')
+    return result
+
+
+class Emulator:
+    """The S7 emulator as a child process in its own session (Ctrl-C reaches only the bridge,
+    which then writes the safe outputs before stopping the emulator)."""
+
+    def __init__(self, profile: Profile, extra: list[str]) -> None:
+        command = [sys.executable, "-m", "hil.cli", "emulate", "s7", "--port", "0",
+                   "--profile", str(profile.path)]
+        for item in extra:
+            command += ["--set", item]
+        self.process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True,
+                                        start_new_session=True)
+        self.port = self._wait_for_port()
+
+    def _wait_for_port(self) -> int:
+        assert self.process.stdout is not None
+        import selectors
+
+        selector = selectors.DefaultSelector()
+        selector.register(self.process.stdout, selectors.EVENT_READ)
+        deadline = time.monotonic() + EMULATOR_START_TIMEOUT_S
+        while time.monotonic() < deadline:
+            if selector.select(timeout=0.2):
+                line = self.process.stdout.readline()
+                if line.startswith("listening on 127.0.0.1:"):
+                    selector.close()
+                    return int(line.rsplit(":", 1)[1])
+                if not line:
+                    break
+        self.stop()
+        raise UserError("the S7 emulator did not start (no 'listening on' line within "
+                        f"{EMULATOR_START_TIMEOUT_S:g} s)")
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+def run(args: argparse.Namespace) -> int:
+    extra = overrides(args)
+    profile = profile_mod.load(args.profile, extra)
+    say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    emulator: Emulator | None = None
+    telemetry = None
+    device: Any
+    try:
+        if profile.device == "sim":
+            from devices.sim import SimDevice
+
+            device = SimDevice(profile)
+            clock: Any = VirtualClock(device.advance)
+            where = "in-process plant, virtual time"
+        else:
+            from devices.s7_modbus import S7ModbusDevice
+
+            if profile.start_emulator:
+                emulator = Emulator(profile, list(args.set))
+                profile = profile_mod.load(args.profile, [*extra, f"modbus.port={emulator.port}"])
+                where = (f"S7 emulator (pid {emulator.process.pid}) on "
+                         f"{profile.modbus.host}:{profile.modbus.port}")
+            else:
+                where = f"S7 at {profile.modbus.host}:{profile.modbus.port}"
+            device = S7ModbusDevice(profile.modbus, profile.io)
+            clock = RealClock(profile.cycle.spin_s)
+        device.configure()
+        device.activate()
+        program = Program(profile)
+        runtime_ref: dict[str, Runtime] = {}
+        if profile.telemetry.enabled:
+            from hil.telemetry import Telemetry
+
+            telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
+                                  lambda: runtime_ref["rt"].status if "rt" in runtime_ref
+                                  else {})
+        journal = Journal(out / "journal.jsonl", profile.path, profile.document)
+        runtime = Runtime(program, device, clock, journal=journal, telemetry=telemetry,
+                          progress=say)
+        runtime_ref["rt"] = runtime
+        say(f"station {profile.station}: {where}, cycle {profile.cycle.period_s * 1000:g} ms")
+        if telemetry is not None:
+            endpoints = ", ".join(telemetry.endpoints or profile.telemetry.connect)
+            say(f"telemetry: hil/{profile.station}/** ({profile.telemetry.mode} on {endpoints})")
+        previous = signal.signal(signal.SIGINT, lambda *_: runtime.request_stop())
+        try:
+            stats = runtime.run(args.timeout)
+        finally:
+            signal.signal(signal.SIGINT, previous)
+            device.shutdown()
+            journal.close()
+        summary = program.summary()
+        summary["stats"] = stats
+        summary["publish_p50_us"] = runtime.publish_cost.percentile(50) * 1e6
+        if telemetry is not None:
+            summary["telemetry"] = {"published": telemetry.published,
+                                    "dropped": telemetry.dropped,
+                                    "endpoints": telemetry.endpoints}
+            telemetry.publish("summary", json.loads(json.dumps(summary)))
+        (out / "summary.json").write_text(json.dumps(summary, indent=1))
+        print_summary(summary, program, say)
+        if not args.no_plots and program.history["x"]:
+            from tools import run_plots
+
+            for path in run_plots.draw(out, program, summary):
+                say(f"wrote {path}")
+        say(f"journal: {out / 'journal.jsonl'} ({journal.seq} cycles)")
+    finally:
+        if telemetry is not None:
+            telemetry.close()
+        if emulator is not None:
+            emulator.stop()
+    if runtime.stop_requested:
+        return 130
+    completed = program.phase is Phase.DONE and summary["workpiece_mm"] is not None
+    return 0 if completed else 1
+
+
+def print_summary(summary: dict[str, Any], program: Program, say: Any) -> None:
+    say("")
+    say(f"phase {summary['phase']}" + (f", fault: {summary['fault']}" if summary["fault"]
+                                        else ""))
+    for axis in ("x", "y"):
+        pats = summary["patterns"][axis]
+        if pats:
+            say(f"{axis}: learned from {len(pats)} patterns "
+                f"({', '.join(f'{p:.4f}' for p in pats)})")
+    if summary["transition_states_mm"]:
+        x_cell, y_cell = summary["trajectory"]
+        say(f"learned transition states of ({x_cell}, {y_cell}), mm:")
+        say("  " + "  ".join(f"({x:.1f}, {y:.1f})" for x, y in summary["transition_states_mm"]))
+    if summary["imitation"]:
+        say(f"imitation [{summary['imitation_mode']}]: state, target, reached (transducers), "
+            "error, workpiece error (mm)")
+        for r in summary["imitation"]:
+            t, m, e, w = r["target_mm"], r["reached_mm"], r["error_mm"], r["workpiece_error_mm"]
+            flag = "  TIMED OUT" if r["timed_out"] else ""
+            say(f"  {r['n']:2d}  ({t[0]:6.1f}, {t[1]:6.1f})  ({m[0]:6.1f}, {m[1]:6.1f})  "
+                f"({e[0]:+5.1f}, {e[1]:+5.1f})  ({w[0]:+5.1f}, {w[1]:+5.1f}){flag}")
+        worst = max(math.hypot(*r["workpiece_error_mm"]) for r in summary["imitation"])
+        say(f"  largest workpiece error on the way: {worst:.1f} mm")
+    if summary["workpiece_mm"] is not None and summary["imitation"]:
+        wx, wy = summary["workpiece_mm"]
+        tx, ty = summary["imitation"][-1]["target_mm"]
+        say(f"workpiece put down at ({wx:.1f}, {wy:.1f}) mm: {math.hypot(wx - tx, wy - ty):.1f} "
+            f"mm from the final transition state ({tx:.1f}, {ty:.1f})")
+    s = summary["stats"]
+    say(f"cycles {s['cycles']}, skipped slots {s['skipped_slots']}, overruns {s['overruns']}, "
+        f"lateness p50 {s['lateness_p50_us']:.1f} us p99 {s['lateness_p99_us']:.1f} us "
+        f"max {s['lateness_max_us']:.0f} us, I/O p50 {s['io_p50_us']:.0f} us "
+        f"p99 {s['io_p99_us']:.0f} us")
+    if "telemetry" in summary:
+        t = summary["telemetry"]
+        say(f"telemetry: {t['published']} samples published, {t['dropped']} dropped, "
+            f"publish p50 {summary['publish_p50_us']:.1f} us in the cycle")

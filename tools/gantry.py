@@ -1,0 +1,290 @@
+"""The gantry plant: two pneumatic rodless cylinders, a Z gripper, a workpiece and a tutor.
+
+Stepped with a fixed time step, deterministic for a given seed: the S7 emulator steps it in real
+time, the in-process ``sim`` device in virtual time.
+
+Axis model (per axis, a double-acting cylinder on a 5/3 closed-centre valve):
+- the valve follows its solenoids after ``stop_lag_s``; both solenoids or none: centre (closed);
+- valve open: the speed approaches +-``speed_mm_s`` with time constant ``time_constant_s``;
+- valve closed: the trapped air acts as a damped spring (``spring_hz``, ``damping``) around the
+  point where the valve closed, and that anchor creeps after the piston as the pressures
+  equalise; so a closing valve overshoots and settles a little past the closing point;
+- end stops at 0 and ``stroke_mm`` stop the piston dead (cushioned);
+- below 2 mm/s with the valve closed, static friction holds the piston.
+The transducer reads the position with Gaussian noise, in S7 raw units (27648 = ``length_mm``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hil.lfd import Phase
+from hil.profile import AxisConfig, PlantConfig, TutorConfig
+from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, S7_UNDERFLOW, S7_UNDERSHOOT_MIN
+
+STICTION_MM_S = 2.0
+EQUALISE_S = 0.15
+SWITCH_MM = 1.0
+
+
+@dataclass
+class Axis:
+    cfg: AxisConfig
+    x: float = 0.0
+    v: float = 0.0
+    valve: int = 0
+    """Where the valve spool is: +1 extend, -1 retract, 0 centre."""
+    command: int = 0
+    lag_left: float = 0.0
+    anchor: float = 0.0
+    wire_break: bool = False
+
+    def set_command(self, extend: bool, retract: bool) -> None:
+        command = (1 if extend else 0) - (1 if retract else 0)
+        if command != self.command:
+            self.command = command
+            self.lag_left = self.cfg.stop_lag_s
+
+    def step(self, dt: float, air: bool) -> None:
+        c = self.cfg
+        if self.valve != self.command:
+            self.lag_left -= dt
+            if self.lag_left <= 0.0:
+                self.valve = self.command
+                self.anchor = self.x
+        drive = self.valve if air else 0
+        if drive:
+            a = (drive * c.speed_mm_s - self.v) / c.time_constant_s
+        else:
+            w = 2.0 * math.pi * c.spring_hz
+            a = -w * w * (self.x - self.anchor) - 2.0 * c.damping * w * self.v
+            self.anchor += (self.x - self.anchor) * min(1.0, dt / EQUALISE_S)
+        self.v += a * dt
+        if not drive and abs(self.v) < STICTION_MM_S and abs(a) * dt < STICTION_MM_S:
+            self.v = 0.0
+            self.anchor = self.x
+        self.x += self.v * dt
+        if self.x <= 0.0:
+            self.x, self.v = 0.0, max(self.v, 0.0)
+        elif self.x >= c.stroke_mm:
+            self.x, self.v = c.stroke_mm, min(self.v, 0.0)
+
+    def raw(self, noise: float) -> int:
+        """The transducer word as the S7 analog input shows it (signed)."""
+        if self.wire_break:
+            return S7_OVERFLOW
+        value = round((self.x + noise * self.cfg.noise_mm) / self.cfg.length_mm * S7_NOMINAL)
+        if value > S7_OVERSHOOT_MAX:
+            return S7_OVERFLOW
+        if value < S7_UNDERSHOOT_MIN:
+            return S7_UNDERFLOW
+        return value
+
+    @property
+    def at_min(self) -> bool:
+        return self.x <= SWITCH_MM
+
+    @property
+    def at_max(self) -> bool:
+        return self.x >= self.cfg.stroke_mm - SWITCH_MM
+
+
+@dataclass
+class Outputs:
+    """The valve and gripper outputs of the plant (the S7 output image)."""
+
+    x_extend: bool = False
+    x_retract: bool = False
+    y_extend: bool = False
+    y_retract: bool = False
+    z_down: bool = False
+    magnet: bool = False
+
+
+@dataclass
+class Joystick:
+    x_plus: bool = False
+    x_minus: bool = False
+    y_plus: bool = False
+    y_minus: bool = False
+    button: bool = False
+
+
+@dataclass
+class Plant:
+    cfg: PlantConfig
+    x: Axis = field(init=False)
+    y: Axis = field(init=False)
+    z: float = 0.0
+    outputs: Outputs = field(default_factory=Outputs)
+    joystick: Joystick = field(default_factory=Joystick)
+    air_ok: bool = True
+    workpiece: tuple[float, float] = (0.0, 0.0)
+    held: bool = False
+    time_s: float = 0.0
+    steps: int = 0
+    noise: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        self.x = Axis(self.cfg.x)
+        self.y = Axis(self.cfg.y)
+        self._rng = np.random.default_rng(self.cfg.seed)
+        self._noise_block = self._rng.standard_normal((4096, 2))
+        self._noise_index = 0
+
+    def apply(self, outputs: Outputs) -> None:
+        self.outputs = outputs
+        self.x.set_command(outputs.x_extend, outputs.x_retract)
+        self.y.set_command(outputs.y_extend, outputs.y_retract)
+
+    def step(self) -> None:
+        dt = self.cfg.step_s
+        self.x.step(dt, self.air_ok)
+        self.y.step(dt, self.air_ok)
+        dz = self.cfg.z_speed_mm_s * dt
+        if self.outputs.z_down and self.air_ok:
+            self.z = min(self.cfg.z_travel_mm, self.z + dz)
+        else:  # monostable cylinder: the spring lifts it
+            self.z = max(0.0, self.z - dz)
+        self._grip()
+        if self._noise_index == len(self._noise_block):
+            self._noise_block = self._rng.standard_normal((4096, 2))
+            self._noise_index = 0
+        n = self._noise_block[self._noise_index]
+        self._noise_index += 1
+        self.noise = (float(n[0]), float(n[1]))
+        self.steps += 1
+        self.time_s = self.steps * dt
+
+    def _grip(self) -> None:
+        if self.held:
+            self.workpiece = (self.x.x, self.y.x)
+            if not self.outputs.magnet:
+                self.held = False
+            return
+        if self.outputs.magnet and self.z_is_down:
+            dx = self.x.x - self.workpiece[0]
+            dy = self.y.x - self.workpiece[1]
+            if math.hypot(dx, dy) <= self.cfg.grip_radius_mm:
+                self.held = True
+
+    @property
+    def z_is_down(self) -> bool:
+        return self.z >= self.cfg.z_travel_mm - 0.5
+
+    @property
+    def z_is_up(self) -> bool:
+        return self.z <= 0.5
+
+    def raw_positions(self) -> tuple[int, int]:
+        return self.x.raw(self.noise[0]), self.y.raw(self.noise[1])
+
+    def discrete_inputs(self) -> dict[str, bool]:
+        j = self.joystick
+        return {
+            "joystick_x_plus": j.x_plus, "joystick_x_minus": j.x_minus,
+            "joystick_y_plus": j.y_plus, "joystick_y_minus": j.y_minus,
+            "gripper_button": j.button,
+            "x_at_min": self.x.at_min, "x_at_max": self.x.at_max,
+            "y_at_min": self.y.at_min, "y_at_max": self.y.at_max,
+            "z_up": self.z_is_up, "z_down": self.z_is_down, "air_ok": self.air_ok,
+        }
+
+
+def stopping_distance(cfg: AxisConfig, step_s: float) -> float:
+    """How far the axis runs on after the valve is told to close at full speed (experience)."""
+    axis = Axis(cfg, x=0.0)
+    axis.set_command(True, False)
+    for _ in range(int(5 * cfg.time_constant_s / step_s) + int(cfg.stop_lag_s / step_s) + 2):
+        axis.step(step_s, True)
+    start = axis.x
+    axis.set_command(False, False)
+    for _ in range(int(2.0 / step_s)):
+        axis.step(step_s, True)
+        if axis.v == 0.0 and axis.valve == 0:
+            break
+    return axis.x - start
+
+
+
+
+class Tutor:
+    """A person at the joystick during teleoperated demonstration.
+
+    For the axis the HMI asks for (the bridge's lfd_phase), the tutor pushes the joystick towards
+    the far end, lets go where experience says the axis will coast to the end of the work area
+    (the release point varies, every ``short_every``-th stroke stops short, and the reaction
+    delay lets fast strokes overshoot), waits, pulls it back home, and repeats until the HMI
+    moves on.
+    """
+
+    def __init__(self, plant: Plant, cfg: TutorConfig, seed: int) -> None:
+        self.plant = plant
+        self.cfg = cfg
+        self._rng = np.random.default_rng(seed + 7919)
+        self.stop = {"x": stopping_distance(plant.cfg.x, plant.cfg.step_s),
+                     "y": stopping_distance(plant.cfg.y, plant.cfg.step_s)}
+        self.state = "idle"
+        self.axis = ""
+        self.timer = 0.0
+        self.release_at = 0.0
+        self.strokes = 0
+
+    def _axis(self, name: str) -> Axis:
+        return self.plant.x if name == "x" else self.plant.y
+
+    def _press(self, name: str, plus: bool, minus: bool) -> None:
+        j = self.plant.joystick
+        if name == "x":
+            j.x_plus, j.x_minus = plus, minus
+        else:
+            j.y_plus, j.y_minus = plus, minus
+
+    def step(self, phase: int) -> None:
+        dt = self.plant.cfg.step_s
+        wanted = {Phase.DEMO_X: "x", Phase.DEMO_Y: "y"}.get(phase, "")
+        if wanted != self.axis:
+            if self.axis:
+                self._press(self.axis, False, False)
+            self.axis, self.state, self.timer = wanted, "pause", self.cfg.pause_s
+        if not self.axis:
+            return
+        a = self._axis(self.axis)
+        self.timer -= dt
+        if self.state == "pause":
+            if self.timer <= 0 and a.v == 0.0:
+                if not a.at_min:
+                    self._press(self.axis, False, True)
+                    self.state = "return"
+                else:
+                    self.strokes += 1
+                    self.release_at = self._aim(a)
+                    self._press(self.axis, True, False)
+                    self.state = "push"
+        elif self.state == "push":
+            if a.x >= self.release_at:
+                self.state, self.timer = "react", self.cfg.reaction_s
+        elif self.state == "react":
+            if self.timer <= 0:
+                self._press(self.axis, False, False)
+                self.state, self.timer = "settle", self.cfg.pause_s
+        elif self.state == "settle":  # wait until it has stood still for a moment
+            if a.v != 0.0:
+                self.timer = self.cfg.pause_s
+            elif self.timer <= 0:
+                self._press(self.axis, False, True)
+                self.state = "return"
+        elif self.state == "return" and a.at_min:
+            self._press(self.axis, False, False)
+            self.state, self.timer = "pause", self.cfg.pause_s
+
+    def _aim(self, a: Axis) -> float:
+        c = self.cfg
+        coast = self.stop[self.axis] + a.cfg.speed_mm_s * c.reaction_s
+        aim = a.cfg.length_mm - coast + float(self._rng.normal(0.0, c.aim_sigma_mm))
+        if c.short_every and self.strokes % c.short_every == 0:
+            aim -= c.short_mm
+        return max(10.0, aim)

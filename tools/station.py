@@ -1,0 +1,101 @@
+"""The emulated station behind any fieldbus: plant, tutor, PLC watchdog and data block.
+
+It speaks in named signals (the profile's names); the S7 emulator maps them onto Modbus areas
+and the in-process ``sim`` device hands them to the bridge directly.
+
+Watchdog, as in a PLC program: when the heartbeat word has not changed for
+``plant.watchdog_ms`` the valve outputs (X, Y, Z) drop to the safe state (5/3 valves to centre,
+Z up) and commanded outputs are overridden until the heartbeat changes again. The magnet keeps
+its state, so a held workpiece is not dropped. Until the first heartbeat the outputs are safe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from hil.image import InputImage, OutputImage
+from hil.profile import Profile
+from hil.s7_analog import to_word
+from tools.gantry import Outputs, Plant, Tutor
+
+STATUS_RUNNING, STATUS_WATCHDOG, STATUS_AIR, STATUS_CONNECTED = 1, 2, 4, 8
+FAULT_X_WIRE_BREAK, FAULT_Y_WIRE_BREAK = 1, 2
+READ_ONLY = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiece_held",
+             "requests", "exceptions")
+
+
+class Station:
+    def __init__(self, profile: Profile) -> None:
+        self.profile = profile
+        self.plant = Plant(profile.plant)
+        self.tutor = Tutor(self.plant, profile.tutor, profile.plant.seed)
+        self.commanded = Outputs()
+        self.holding = dict.fromkeys(profile.io.holding_registers, 0)
+        self.watchdog_tripped = True
+        self.watchdog_trips = 0
+        self.heartbeat_at = 0.0
+        self.requests = 0
+        self.exceptions = 0
+        self.connections = 0
+
+    def outputs(self) -> Outputs:
+        """What the output image holds: the bridge's commands unless the watchdog overrides."""
+        if self.watchdog_tripped:
+            return Outputs(magnet=self.commanded.magnet)
+        return self.commanded
+
+    def output_bits(self) -> dict[str, bool]:
+        return vars(self.outputs()).copy()
+
+    def input_bits(self) -> dict[str, bool]:
+        return self.plant.discrete_inputs()
+
+    def input_words(self) -> dict[str, int]:
+        x, y = self.plant.raw_positions()
+        return {"x_position": to_word(x), "y_position": to_word(y)}
+
+    def holding_words(self) -> dict[str, int]:
+        h = self.holding
+        wx, wy = self.plant.workpiece
+        status = STATUS_RUNNING | (STATUS_AIR if self.plant.air_ok else 0)
+        status |= STATUS_WATCHDOG if self.watchdog_tripped else 0
+        status |= STATUS_CONNECTED if self.connections else 0
+        h.update(status=status, watchdog_trips=self.watchdog_trips & 0xFFFF,
+                 workpiece_x=to_word(round(wx * 10)), workpiece_y=to_word(round(wy * 10)),
+                 workpiece_held=int(self.plant.held), requests=self.requests & 0xFFFF,
+                 exceptions=self.exceptions & 0xFFFF)
+        return h
+
+    def image(self) -> InputImage:
+        return InputImage(self.input_bits(), self.input_words(), dict(self.holding_words()))
+
+    def command(self, bits: dict[str, bool]) -> None:
+        """Write output bits by name (names not in the output image are ignored)."""
+        known = {k: bool(v) for k, v in bits.items() if hasattr(self.commanded, k)}
+        self.commanded = replace(self.commanded, **known)
+
+    def write_holding(self, values: dict[str, int]) -> None:
+        for name, value in values.items():
+            if name not in self.holding or name in READ_ONLY:
+                continue
+            if name == "heartbeat" and value != self.holding["heartbeat"]:
+                self.heartbeat_at = self.plant.time_s
+                self.watchdog_tripped = False
+            if name == "fault_inject":
+                self.plant.x.wire_break = bool(value & FAULT_X_WIRE_BREAK)
+                self.plant.y.wire_break = bool(value & FAULT_Y_WIRE_BREAK)
+            self.holding[name] = value
+
+    def write(self, outputs: OutputImage) -> None:
+        """The bridge's whole output image: data block words first, then the bits."""
+        self.write_holding(outputs.data)
+        self.command(outputs.bits)
+
+    def step(self) -> None:
+        if (not self.watchdog_tripped
+                and self.plant.time_s - self.heartbeat_at > self.profile.plant.watchdog_s):
+            self.watchdog_tripped = True
+            self.watchdog_trips += 1
+        self.plant.apply(self.outputs())
+        self.tutor.step(self.holding.get("lfd_phase", 0))
+        self.plant.step()
