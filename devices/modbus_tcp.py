@@ -172,10 +172,12 @@ class ModbusTcpClient:
         except OSError as exc:
             self.close()
             raise ConnectionLost(f"{what}: {exc.strerror or exc}") from None
-        except ModbusExceptionResponse:
-            raise  # a proper reply: the connection is fine
+        except (ModbusExceptionResponse, DeviceTimeoutError):
+            # a proper reply, or a late one that the next request will skip by its
+            # transaction id: the connection stays
+            raise
         except DeviceOperationError:
-            self.close()  # a timeout or garbage: the stream can no longer be trusted
+            self.close()  # garbage on the stream: it can no longer be trusted
             raise
 
     def _check(self, frame: Frame, function: int, what: str) -> bytes:

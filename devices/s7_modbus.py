@@ -5,10 +5,12 @@ Per cycle, one request per area: ``read`` does FC 2 (input bits), FC 4 (analog w
 first so that a PLC watchdog that tripped is cleared before the valves are commanded. The
 address spans come from the profile's map, contiguous from the lowest to the highest address.
 
-Faults never raise out of ``read``/``write``: the first failing request closes the connection,
-the image comes back with ``ok`` False and the fault named, and a reconnect is tried once the
-backoff delay has passed (doubling from ``reconnect_delay_ms`` up to ``reconnect_delay_max_ms``),
-each attempt bounded by the request timeout so the cycle keeps its schedule.
+Faults never raise out of ``read``/``write``: the image comes back with ``ok`` False and the
+fault named. A timeout keeps the connection (the late reply is skipped by its transaction id)
+until ``MAX_TIMEOUTS`` in a row; a lost connection or a malformed reply closes it, and a
+reconnect is tried once the backoff delay has passed (doubling from ``reconnect_delay_ms`` up to
+``reconnect_delay_max_ms``), each attempt bounded by the request timeout so the cycle keeps its
+schedule. Whether a fault stops the process is the program's decision (``hil.lfd``).
 """
 
 from __future__ import annotations
@@ -16,12 +18,18 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from devices.base import Device, DeviceConfigurationError, DeviceOperationError
+from devices.base import (
+    Device,
+    DeviceConfigurationError,
+    DeviceOperationError,
+    DeviceTimeoutError,
+)
 from devices.modbus_tcp import ModbusTcpClient
 from hil.image import InputImage, OutputImage
 from hil.profile import IoMap, ModbusConfig
 
 BRIDGE_WRITES = ("heartbeat", "lfd_phase")
+MAX_TIMEOUTS = 3
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,7 @@ class S7ModbusDevice(Device):
         self.fault: str | None = None
         self.reconnects = 0
         self.failures = 0
+        self.timeouts_in_a_row = 0
         self._retry_at = 0.0
         self._delay = config.reconnect_delay_s
         self._last = InputImage({}, {}, {}, ok=False, fault="not read yet")
@@ -86,16 +95,23 @@ class S7ModbusDevice(Device):
         try:
             self.client.connect()
         except DeviceOperationError as exc:
-            self._fail(f"{exc}", now)
+            self._fail(exc, now)
             return False
         self.reconnects += 1
         self._delay = self.config.reconnect_delay_s
         self.fault = None
         return True
 
-    def _fail(self, message: str, now: float) -> None:
-        self.client.close()
+    def _fail(self, exc: DeviceOperationError | str, now: float) -> None:
+        message = str(exc)
         self.failures += 1
+        if isinstance(exc, DeviceTimeoutError):
+            self.timeouts_in_a_row += 1
+            if self.timeouts_in_a_row < MAX_TIMEOUTS:
+                self.fault = message
+                self._retry_at = now
+                return
+        self.timeouts_in_a_row = 0
         self.fault = message
         self._retry_at = now + self._delay
         self._delay = min(self._delay * 2, self.config.reconnect_delay_max_s)
@@ -111,8 +127,9 @@ class S7ModbusDevice(Device):
             words = c.read_registers(4, self.ir.start, self.ir.count)
             data = c.read_registers(3, self.hr.start, self.hr.count)
         except DeviceOperationError as exc:
-            self._fail(str(exc), now)
+            self._fail(exc, now)
             return self._faulted()
+        self.timeouts_in_a_row = 0
         self._last = InputImage(
             bits={n: bits[o] for n, o in self.di.names.items()},
             words={n: words[o] for n, o in self.ir.names.items()},
@@ -122,8 +139,11 @@ class S7ModbusDevice(Device):
 
     def _faulted(self) -> InputImage:
         last = self._last
-        retry_ms = max(0.0, (self._retry_at - time.monotonic()) * 1000)
-        fault = f"{self.fault} (reconnect in {retry_ms:.0f} ms)"
+        if self.client.connected:
+            fault = str(self.fault)
+        else:
+            retry_ms = max(0.0, (self._retry_at - time.monotonic()) * 1000)
+            fault = f"{self.fault} (reconnect in {retry_ms:.0f} ms)"
         return InputImage(last.bits, last.words, last.data, ok=False, fault=fault)
 
     def _write(self, outputs: OutputImage) -> None:
@@ -139,4 +159,4 @@ class S7ModbusDevice(Device):
             self.client.write_registers(self.hr_out.start, data)
             self.client.write_coils(self.coils.start, bits)
         except DeviceOperationError as exc:
-            self._fail(str(exc), time.monotonic())
+            self._fail(exc, time.monotonic())

@@ -127,6 +127,7 @@ class Program:
         self.phase_slot = 0
         self.slot = 0
         self.fault: str | None = None
+        self.io_lost_since: int | None = None
         self.events: list[tuple[int, str]] = []
         self.history: dict[str, list[list[float]]] = {a: [] for a in AXES}
         self.patterns: dict[str, list[float]] = {a: [] for a in AXES}
@@ -149,25 +150,41 @@ class Program:
         self.slot = slot
         for command in commands:
             self._command(command)
-        fault = self._read(inputs)
-        if fault is not None:
-            if self.phase is not Phase.FAULT:
-                self._enter_fault(fault)
-        elif self.phase is Phase.FAULT:
-            self._set_phase(Phase.HOLD, f"fault cleared ({self.fault}); holding until resume")
-        if self.phase is Phase.IDLE:
-            self._next_phase()
+        running = self._check_device(inputs)
+        if running:
+            fault = self._read(inputs)
+            if fault is not None:
+                if self.phase is not Phase.FAULT:
+                    self._enter_fault(fault)
+            elif self.phase is Phase.FAULT:
+                self._set_phase(Phase.HOLD, f"fault cleared ({self.fault}); holding until resume")
+            if self.phase is Phase.IDLE:
+                self._next_phase()
         bits = self._safe_bits()
-        if self.phase not in (Phase.FAULT, Phase.HOLD, Phase.DONE):
+        if running and self.phase not in (Phase.FAULT, Phase.HOLD, Phase.DONE):
             bits = self._run_phase(inputs)
         self.magnet = bits["magnet"]
         return OutputImage(bits, {"heartbeat": slot & 0xFFFF, "lfd_phase": int(self.phase)})
 
+    def _check_device(self, inputs: InputImage) -> bool:
+        """False while the device fails (the valves are held safe); a failure that lasts
+        ``io_fault_after_ms`` faults the process."""
+        if inputs.ok:
+            if self.io_lost_since is not None:
+                lost_ms = (self.slot - self.io_lost_since) * self.period * 1000
+                self._event(f"device back after {lost_ms:.0f} ms")
+                self.io_lost_since = None
+            return True
+        if self.io_lost_since is None:
+            self.io_lost_since = self.slot
+            self._event(f"device fault: {inputs.fault}; valves safe")
+        lost_s = (self.slot - self.io_lost_since) * self.period
+        if lost_s >= self.profile.cycle.io_fault_after_s and self.phase not in (Phase.FAULT,):
+            self._enter_fault(f"device: {inputs.fault}")
+        return False
+
     def _read(self, inputs: InputImage) -> str | None:
-        if self.fault is not None and self.fault.startswith("operator:"):
-            return self.fault
-        if not inputs.ok:
-            return f"device: {inputs.fault}"
+        """Scale the transducers; name the first signal that cannot be used."""
         problem = None
         for a in AXES:
             p = scale(inputs.words[f"{a}_position"], self.lengths[a])

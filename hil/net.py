@@ -73,8 +73,7 @@ class Cascade:
     @property
     def mu_ctr(self) -> list[float]:
         """Eq. (9) of the last scan per cell, from mu_E + mu_ctr = (applied input) + 1/2."""
-        return [c.applied_input(u) + 0.5 - s
-                for c, u, s in zip(self.coefficients, self.inputs, self.outputs, strict=True)]
+        return contradictions(self.coefficients, self.inputs, self.outputs)
 
     def unlearn(self, limit: int = UNLEARN_LIMIT) -> int:
         """Apply pattern 0 until every output is exactly 0.0; returns the iterations used.
@@ -93,6 +92,13 @@ class Cascade:
         """Every cell is within ``tol`` of ``pattern`` and moved less than tol in the last scan."""
         return all(abs(s - pattern) <= tol and abs(s - p) <= tol
                    for s, p in zip(self.outputs, self.previous, strict=True))
+
+
+def contradictions(coefficients: Sequence[Coefficients], inputs: Sequence[float],
+                   outputs: Sequence[float]) -> list[float]:
+    """mu_ctr of each cell from its input and new output: mu_E + mu_ctr = applied input + 1/2."""
+    return [c.applied_input(u) + 0.5 - s
+            for c, u, s in zip(coefficients, inputs, outputs, strict=True)]
 
 
 class Network:

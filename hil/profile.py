@@ -42,6 +42,8 @@ class CycleConfig:
     spin_s: float
     max_consecutive_overruns: int
     max_cycle_s: float
+    io_fault_after_s: float
+    """How long the device may fail before the process faults (valves are safe meanwhile)."""
 
 
 @dataclass(frozen=True)
@@ -310,6 +312,7 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
         spin_s=c.number("spin_us", 200, low=0, high=period_ms * 1000) / 1e6,
         max_consecutive_overruns=c.integer("max_consecutive_overruns", 5, low=1),
         max_cycle_s=c.number("max_cycle_ms", 100, low=period_ms) / 1000,
+        io_fault_after_s=c.number("io_fault_after_ms", 150, low=0) / 1000,
     )
     c.finish()
 

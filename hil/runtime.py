@@ -17,6 +17,7 @@ from hil.cycle import Clock, CycleStats, Samples, Schedule, Watchdog, WatchdogCo
 from hil.image import InputImage, OutputImage
 from hil.journal import Journal
 from hil.lfd import Program
+from hil.net import contradictions
 from hil.telemetry import Telemetry
 
 
@@ -105,6 +106,8 @@ class Runtime:
         if self.journal is not None:
             self.journal.append(slot, inputs, commands, outputs, self.program.snapshot())
         self._report(slot, inputs, outputs)
+        if self.telemetry is not None:
+            self.telemetry.flush()
         end = clock.now()
         stats.work.add(end - start)
         stats.cycles += 1
@@ -125,24 +128,31 @@ class Runtime:
                 self.telemetry.publish("event", {"slot": at, "text": text})
         if slot % self.state_every == 0 and self.telemetry is not None:
             t0 = time.perf_counter()
-            self.telemetry.publish("state", self._state(slot, inputs, outputs))
+            cx, cy = program.cascades["x"], program.cascades["y"]
+            self.telemetry.publish("state", (
+                slot, program.phase.name, program.fault, inputs.ok, program.positions["x"],
+                program.positions["y"], outputs.bits, cx.inputs, cx.outputs, cy.inputs,
+                cy.outputs), self._encode_state)
             self.publish_cost.add(time.perf_counter() - t0)
         if slot % self.stats_every == 0:
             self._publish_stats()
 
-    def _state(self, slot: int, inputs: InputImage, outputs: OutputImage) -> dict[str, Any]:
-        p = self.program
+    def _encode_state(self, sample: tuple[Any, ...]) -> dict[str, Any]:
+        """Runs on the publisher thread: the state sample as JSON types."""
+        slot, phase, fault, ok, px, py, bits, ux, sx, uy, sy = sample
+        cascades = self.program.cascades
         return {
             "slot": slot,
             "t_s": slot * self.period,
-            "phase": p.phase.name,
-            "fault": p.fault,
-            "device_ok": inputs.ok,
-            "position_mm": {a: (None if pos is None or not pos.usable else pos.mm)
-                            for a, pos in p.positions.items()},
-            "outputs": outputs.bits,
-            "mu_e": {a: list(c.outputs) for a, c in p.cascades.items()},
-            "mu_ctr": {a: c.mu_ctr for a, c in p.cascades.items()},
+            "phase": phase,
+            "fault": fault,
+            "device_ok": ok,
+            "position_mm": {a: (None if p is None or not p.usable else p.mm)
+                            for a, p in (("x", px), ("y", py))},
+            "outputs": bits,
+            "mu_e": {"x": sx, "y": sy},
+            "mu_ctr": {"x": contradictions(cascades["x"].coefficients, ux, sx),
+                       "y": contradictions(cascades["y"].coefficients, uy, sy)},
         }
 
     def _publish_stats(self) -> None:

@@ -11,8 +11,11 @@ Key space (every sample is a JSON object with ``seq``, a counter per key, and ``
 - ``hil/<station>/status``   queryable: phase, fault, cycle statistics now
 - ``hil/<station>/command``  subscribed: ``resume``, ``stop``, ``target x=MM``
 
-The cycle only appends to a bounded queue (``publish``); a thread encodes and puts. A full
-queue drops the sample and counts it; the count goes out with the stats.
+The cycle only appends to a bounded deque (``publish``: no lock, no thread woken mid-cycle).
+At the end of its work the cycle calls ``flush``, and a thread encodes and puts what is queued
+while the cycle sleeps towards its next deadline, so the publisher holds the GIL when the cycle
+does not need it. A full deque drops the sample and counts it; the count goes out with the
+stats.
 
 By default the session is an embedded router listening on 127.0.0.1 (port from the OS), with
 multicast scouting off; a profile or ``--connect`` can point it at an existing router instead.
@@ -21,8 +24,9 @@ multicast scouting off; a profile or ``--connect`` can point it at an existing r
 from __future__ import annotations
 
 import json
-import queue
 import threading
+import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -30,7 +34,8 @@ import zenoh
 
 from hil.profile import TelemetryConfig
 
-STOP = object()
+IDLE_WAIT_S = 0.1
+Encoder = Callable[[Any], dict[str, Any]]
 
 
 def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
@@ -62,7 +67,10 @@ class Telemetry:
         listen = config.listen if config.mode != "client" else ()
         self.session = zenoh.open(session_config(config.mode, listen, config.connect))
         self.endpoints = listening_locators(self.session, config.mode) if listen else []
-        self._queue: queue.Queue[Any] = queue.Queue(maxsize=config.queue)
+        self._queue: deque[tuple[str, int, Any, Encoder | None]] = deque()
+        self._capacity = config.queue
+        self._stop = False
+        self._wake = threading.Event()
         self.dropped = 0
         self.published = 0
         self._seq: dict[str, int] = {}
@@ -89,15 +97,19 @@ class Telemetry:
         self._thread.start()
         self.closed = False
 
-    def publish(self, kind: str, message: dict[str, Any]) -> None:
-        """Queue one sample; never blocks. ``message`` must not be changed afterwards."""
+    def publish(self, kind: str, payload: Any, encode: Encoder | None = None) -> None:
+        """Queue one sample; never blocks.
+
+        ``payload`` is a JSON-ready dict, or anything ``encode`` turns into one on the publisher
+        thread (so the cycle hands over references instead of building the message). Nothing
+        in it may be changed afterwards.
+        """
         seq = self._seq.get(kind, 0)
         self._seq[kind] = seq + 1
-        message["seq"] = seq
-        try:
-            self._queue.put_nowait((kind, message))
-        except queue.Full:
+        if len(self._queue) >= self._capacity:
             self.dropped += 1
+        else:
+            self._queue.append((kind, seq, payload, encode))
 
     def commands(self) -> tuple[str, ...]:
         """Commands received since the last call (non-blocking)."""
@@ -109,26 +121,35 @@ class Telemetry:
             received.append(sample.payload.to_string().strip())
         return tuple(received)
 
+    def flush(self) -> None:
+        """Let the publisher thread send what is queued (call when the cycle's work is done)."""
+        if self._queue:
+            self._wake.set()
+
     def _run(self) -> None:
         while True:
-            item = self._queue.get()
-            if item is STOP:
+            self._wake.wait(IDLE_WAIT_S)
+            self._wake.clear()
+            stopping = self._stop
+            while self._queue:
+                kind, seq, payload, encode = self._queue.popleft()
+                message = encode(payload) if encode is not None else payload
+                message["seq"] = seq
+                try:
+                    self._publishers[kind].put(json.dumps(message, separators=(",", ":")))
+                    self.published += 1
+                except zenoh.ZError:
+                    self.dropped += 1
+            if stopping:
                 return
-            kind, message = item
-            try:
-                self._publishers[kind].put(json.dumps(message, separators=(",", ":")))
-                self.published += 1
-            except zenoh.ZError:
-                self.dropped += 1
 
     def close(self, timeout_s: float = 5.0) -> None:
         """Send what is queued, then close the session; safe to call twice."""
         if self.closed:
             return
         self.closed = True
-        try:
-            self._queue.put(STOP, timeout=timeout_s)
-        except queue.Full:
-            pass
+        self._stop = True
+        self._wake.set()
         self._thread.join(timeout_s)
+        time.sleep(0.05)  # let the last samples leave before the links close
         self.session.close()

@@ -1,0 +1,103 @@
+"""``hil watch``: subscribe to ``hil/<station>/**`` from another process and show live values.
+
+Connects to the bridge's embedded router (or any router) at ``--connect``. Shows one line per
+event and, at most ``--rate`` times a second, the latest state. ``--json`` prints every sample
+as one JSON line instead (for scripts). Ends after ``--duration`` seconds, ``--count``
+samples, or when the station's summary arrives.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import time
+from typing import Any
+
+import zenoh
+
+from hil.errors import UserError
+from hil.telemetry import session_config
+
+IDLE_POLL_S = 0.05
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", action="append", required=True, metavar="ENDPOINT",
+                        help="router endpoint, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    parser.add_argument("--station", default="*", help="station name (default: all)")
+    parser.add_argument("--duration", type=float, default=3600.0,
+                        help="stop after this many seconds (3600)")
+    parser.add_argument("--count", type=int, default=0, help="stop after this many samples")
+    parser.add_argument("--rate", type=float, default=2.0,
+                        help="state lines per second in the human view (2)")
+    parser.add_argument("--json", action="store_true", help="one JSON line per sample")
+    parser.add_argument("--until-summary", action="store_true",
+                        help="stop when the station publishes its summary")
+
+
+def state_line(key: str, m: dict[str, Any]) -> str:
+    pos = m.get("position_mm", {})
+    outs = m.get("outputs", {})
+    valves = "".join(c if outs.get(n) else "." for c, n in
+                     (("X", "x_extend"), ("x", "x_retract"), ("Y", "y_extend"),
+                      ("y", "y_retract"), ("Z", "z_down"), ("M", "magnet")))
+    mu = m.get("mu_e", {})
+
+    def fmt(v: object) -> str:
+        return f"{v:7.1f}" if isinstance(v, int | float) else "   ----"
+
+    cells = " | ".join(f"{a} " + " ".join(f"{v:.3f}" for v in mu.get(a, [])) for a in mu)
+    fault = f"  FAULT {m['fault']}" if m.get("fault") else ""
+    return (f"{key.split('/')[1]} t={m.get('t_s', 0):7.2f}s {m.get('phase', '?'):8s} "
+            f"x={fmt(pos.get('x'))} y={fmt(pos.get('y'))} mm  valves {valves}  "
+            f"muE {cells}{fault}")
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.duration <= 0:
+        raise UserError(f"--duration {args.duration}: must be > 0")
+    for e in args.connect:
+        if "/" not in e:
+            raise UserError(f"--connect {e!r}: expected PROTOCOL/ADDRESS:PORT")
+    session = zenoh.open(session_config("client", [], args.connect))
+    stop = {"now": False}
+    signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
+    subscriber = session.declare_subscriber(f"hil/{args.station}/**",
+                                            zenoh.handlers.FifoChannel(4096))
+    end = time.monotonic() + args.duration
+    received = 0
+    last_state_line = 0.0
+    try:
+        while not stop["now"] and time.monotonic() < end:
+            sample = subscriber.try_recv()
+            if sample is None:
+                time.sleep(IDLE_POLL_S)
+                continue
+            received += 1
+            key = str(sample.key_expr)
+            try:
+                message = json.loads(sample.payload.to_string())
+            except ValueError:
+                message = {"raw": sample.payload.to_string()}
+            kind = key.rsplit("/", 1)[-1]
+            if args.json:
+                print(json.dumps({"key": key, **message}), flush=True)
+            elif kind == "state":
+                now = time.monotonic()
+                if now - last_state_line >= 1.0 / args.rate:
+                    last_state_line = now
+                    print(state_line(key, message), flush=True)
+            elif kind == "event":
+                print(f"{key.split('/')[1]} event: {message.get('text')}", flush=True)
+            elif kind == "stats":
+                print(f"{key.split('/')[1]} stats: lateness p99 "
+                      f"{message.get('lateness_p99_us', 0):.1f} us, skipped "
+                      f"{message.get('skipped_slots')}, dropped "
+                      f"{message.get('telemetry_dropped')}", flush=True)
+            if (args.count and received >= args.count) or (
+                    args.until_summary and kind == "summary"):
+                break
+    finally:
+        session.close()
+    return 0
