@@ -15,6 +15,7 @@ schedule. Whether a fault stops the process is the program's decision (``hil.lfd
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 
@@ -82,10 +83,8 @@ class S7ModbusDevice(Device):
 
     def _on_deactivate(self) -> None:
         if self.client.connected:
-            try:
+            with contextlib.suppress(DeviceOperationError):
                 self.client.write_coils(self.coils.start, [False] * self.coils.count)
-            except DeviceOperationError:
-                pass
         self.client.close()
 
     def _on_shutdown(self) -> None:
@@ -118,9 +117,8 @@ class S7ModbusDevice(Device):
 
     def _read(self) -> InputImage:
         now = time.monotonic()
-        if not self.client.connected:
-            if now < self._retry_at or not self._try_connect(now):
-                return self._faulted()
+        if not self.client.connected and (now < self._retry_at or not self._try_connect(now)):
+            return self._faulted()
         c = self.client
         try:
             bits = c.read_bits(2, self.di.start, self.di.count)

@@ -1,7 +1,8 @@
 """The run journal: one JSON line per cycle, enough to replay the program bit for bit.
 
 Line 1 is a header with the profile document; every further line holds the sequence number,
-the slot, the input image, the commands, the output image and the program's state snapshot.
+the slot, the monotonic time the cycle started, the input image, the commands, the output
+image and the program's state snapshot.
 Floats are written with ``repr`` precision, so reading them back gives the same doubles.
 """
 
@@ -28,9 +29,11 @@ class Journal:
                                      "profile": document}) + "\n")
         self.seq = 0
 
-    def append(self, slot: int, inputs: InputImage, commands: tuple[str, ...],
+    def append(self, slot: int, started: float, inputs: InputImage, commands: tuple[str, ...],
                outputs: OutputImage, state: dict[str, Any]) -> None:
-        record = {"seq": self.seq, "slot": slot, "in": inputs.to_json(),
+        """``started``: when the cycle began on the monotonic clock (for the reader; replay
+        does not use it)."""
+        record = {"seq": self.seq, "slot": slot, "t": started, "in": inputs.to_json(),
                   "cmd": list(commands), "out": outputs.to_json(), "state": state}
         self._file.write(json.dumps(record, separators=(",", ":")) + "\n")
         self.seq += 1

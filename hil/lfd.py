@@ -99,6 +99,8 @@ class Imitation:
     n: int = 1
     timer: int = 0
     results: list[StateResult] = field(default_factory=list)
+    final: bool = False
+    """Closed loop: the goal itself has been issued as the last state."""
     workpiece_mm: tuple[float, float] | None = None
 
 
@@ -402,20 +404,24 @@ class Program:
     def _next_target(self, im: Imitation) -> tuple[float, float] | None:
         if self.cfg.imitation == "replay":
             return im.targets[im.n] if im.n < len(im.targets) else None
-        # closed loop: the cell equation from the measured position towards the goal
+        # closed loop: the cell equation from the measured position towards the goal. Once a
+        # step of the equation is smaller than the positioning band, the last state is the
+        # goal itself (the equation's fixed point).
         limit = max(3 * len(self.trajectory_states), 40)
+        band = self.cfg.band_mm
+        goal = tuple(self.goal[a] * self.lengths[a] for a in AXES)
+        if im.final or im.n > limit:
+            return None
         target = []
-        arrived = True
         for a in AXES:
             live, i = self.live[a], self._live_index[a]
             measured = min(1.0, max(0.0, self.positions[a].fraction))  # type: ignore[union-attr]
             live.outputs[i] = measured
             live.step(self.goal[a])
             target.append(live.outputs[i] * self.lengths[a])
-            arrived = arrived and abs(self._mm(a) - self.goal[a] * self.lengths[a]) \
-                <= self.cfg.band_mm
-        if (arrived and im.n > 1) or im.n > limit:
-            return None
+        if all(abs(t - self._mm(a)) <= band for t, a in zip(target, AXES, strict=True)):
+            im.final = True
+            return (goal[0], goal[1])
         return (target[0], target[1])
 
     def _imitate(self, inputs: InputImage, bits: dict[str, bool]) -> None:

@@ -104,7 +104,7 @@ class Runtime:
         self.last_outputs = outputs
         stats.io.add((t_read - start) + (t_written - t_write))
         if self.journal is not None:
-            self.journal.append(slot, inputs, commands, outputs, self.program.snapshot())
+            self.journal.append(slot, start, inputs, commands, outputs, self.program.snapshot())
         self._report(slot, inputs, outputs)
         if self.telemetry is not None:
             self.telemetry.flush()

@@ -83,6 +83,12 @@ class Axis:
             return S7_UNDERFLOW
         return value
 
+    def displace(self, mm: float) -> None:
+        """An outside push: the piston is moved and stops there (the air equalises)."""
+        self.x = min(self.cfg.stroke_mm, max(0.0, self.x + mm))
+        self.anchor = self.x
+        self.v = 0.0
+
     @property
     def at_min(self) -> bool:
         return self.x <= SWITCH_MM
@@ -245,7 +251,7 @@ class Tutor:
 
     def step(self, phase: int) -> None:
         dt = self.plant.cfg.step_s
-        wanted = {Phase.DEMO_X: "x", Phase.DEMO_Y: "y"}.get(phase, "")
+        wanted = {int(Phase.DEMO_X): "x", int(Phase.DEMO_Y): "y"}.get(phase, "")
         if wanted != self.axis:
             if self.axis:
                 self._press(self.axis, False, False)

@@ -8,9 +8,9 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from hil.lfd import Program  # noqa: E402
+from hil.lfd import Program
 
 
 def draw(out: Path, program: Program, summary: dict[str, Any]) -> list[Path]:

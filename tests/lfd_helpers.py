@@ -1,0 +1,75 @@
+"""Run the bridge program against the in-process station in virtual time (test helper)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from fractions import Fraction
+from pathlib import Path
+
+from conftest import eq8
+
+from devices.sim import SimDevice
+from hil import profile
+from hil.cycle import VirtualClock
+from hil.image import InputImage, OutputImage
+from hil.journal import Journal
+from hil.lfd import Program
+from hil.runtime import Runtime
+
+VALVES = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down")
+
+
+class Recorder:
+    """The sim device, with a hook before every read and a record of what was written."""
+
+    def __init__(self, device: SimDevice, hook: Callable[[Runtime], None] | None) -> None:
+        self.device, self.hook = device, hook
+        self.runtime: Runtime | None = None
+        self.written: list[tuple[int, OutputImage]] = []
+
+    def read(self) -> InputImage:
+        if self.hook is not None and self.runtime is not None:
+            self.hook(self.runtime)
+        return self.device.read()
+
+    def write(self, outputs: OutputImage) -> None:
+        assert self.runtime is not None
+        self.written.append((self.runtime.schedule.slot, outputs))
+        self.device.write(outputs)
+
+
+def run_virtual(overrides=(), hook=None, max_s=300.0, journal: Path | None = None):
+    p = profile.load(overrides=list(overrides))
+    device = SimDevice(p)
+    device.configure()
+    device.activate()
+    program = Program(p)
+    recorder = Recorder(device, hook)
+    j = Journal(journal, p.path, p.document) if journal else None
+    rt = Runtime(program, recorder, VirtualClock(device.advance), journal=j)
+    recorder.runtime = rt
+    stats = rt.run(max_s)
+    if j:
+        j.close()
+    return program, device, recorder, stats
+
+
+def eq8_history(first_row, patterns, lf=1.0):
+    """The cascade outputs after each pattern, by the literal Eq. (8) in rationals."""
+    state = [Fraction(v) for v in first_row]
+    rows = [list(state)]
+    for p in patterns:
+        u = Fraction(p)
+        for i in range(len(state)):
+            state[i] = eq8(u, state[i], Fraction(lf))
+            u = state[i]
+        rows.append(list(state))
+    return rows
+
+
+def workpiece_bound_mm(p) -> float:
+    """Per axis: the program takes a state as reached when the transducer reading is within
+    band_mm of the target; the reading is the true position plus noise (Gaussian, noise_mm
+    sigma: beyond 4 sigma about once in 16,000 readings). So the true position, which the
+    station reports as the workpiece's, is within band + 4 sigma of the target."""
+    return p.lfd.band_mm + 4 * max(p.plant.x.noise_mm, p.plant.y.noise_mm)

@@ -1,0 +1,188 @@
+"""The learning-from-demonstration program against the in-process station, in virtual time."""
+
+import math
+
+import pytest
+from lfd_helpers import VALVES, eq8_history, run_virtual, workpiece_bound_mm
+
+from hil import profile
+from hil.lfd import Phase
+
+
+@pytest.fixture(scope="module")
+def teleop():
+    return run_virtual()
+
+
+def phases(program):
+    return [t.split(":")[0][6:] for _, t in program.events if t.startswith("phase ")]
+
+
+def test_the_paper_process_in_order(teleop):
+    program, *_ = teleop
+    assert phases(program) == ["HOME", "UNLEARN", "DEMO_X", "HOME", "DEMO_Y", "HOME",
+                               "IMITATE", "DONE"]
+    assert program.fault is None
+
+
+def test_learned_states_follow_eq8_from_the_demonstrated_patterns(teleop):
+    program, *_ = teleop
+    for axis in ("x", "y"):
+        history, patterns = program.history[axis], program.patterns[axis]
+        assert len(patterns) >= 5
+        assert all(0.0 <= p <= 1.0 for p in patterns)
+        # row 0 is the unlearned state: every cell within the unlearn tolerance of 0
+        assert max(history[0]) <= program.cfg.unlearn_tolerance
+        exact = eq8_history(history[0], patterns)
+        for row, ref in zip(history, exact, strict=True):
+            assert max(abs(float(r) - v) for v, r in zip(row, ref, strict=True)) < 1e-12
+
+
+def test_patterns_are_the_stroke_readings_clamped(teleop):
+    program, *_ = teleop
+    overshoots = [s for s in program.strokes if s.fraction > 1.0]
+    assert overshoots, "the tutor's strokes should overshoot now and then"
+    for s in program.strokes:
+        assert s.pattern == min(1.0, s.fraction)
+        assert s.clamped == (s.fraction > 1.0)
+    # the count also holds the unlearning readings below 0 (noise at home)
+    assert program.clamped_patterns >= len(overshoots)
+    assert any(s.fraction < 0.97 for s in program.strokes)  # and some are short
+
+
+def test_training_stopped_when_every_cell_signalled(teleop):
+    program, *_ = teleop
+    tol = program.cfg.learned_tolerance
+    for axis in ("x", "y"):
+        last, before = program.history[axis][-1], program.history[axis][-2]
+        pattern = program.patterns[axis][-1]
+        assert all(abs(v - pattern) <= tol for v in last)
+        assert all(abs(v - b) <= tol for v, b in zip(last, before, strict=True))
+        # and it had not been reached one stroke earlier
+        previous = program.patterns[axis][-2]
+        earlier = program.history[axis][-3]
+        assert not (all(abs(v - previous) <= tol for v in before)
+                    and all(abs(v - e) <= tol for v, e in zip(before, earlier, strict=True)))
+
+
+def test_imitation_reaches_every_transition_state_within_the_bound(teleop):
+    program, *_ = teleop
+    bound = workpiece_bound_mm(program.profile)
+    summary = program.summary()
+    states = summary["transition_states_mm"]
+    assert len(summary["imitation"]) == len(states) - 1
+    for r, target in zip(summary["imitation"], states[1:], strict=True):
+        assert r["target_mm"] == list(target)
+        assert not r["timed_out"]
+        assert all(abs(e) <= bound for e in r["workpiece_error_mm"]), r
+    wx, wy = summary["workpiece_mm"]
+    tx, ty = states[-1]
+    assert abs(wx - tx) <= bound and abs(wy - ty) <= bound
+
+
+def test_the_selected_trajectory_is_the_paper_default(teleop):
+    program, *_ = teleop
+    t = program.selected()
+    assert (t.x_cell, t.y_cell) == ("k21", "k14")
+    assert program.summary()["classes"][t.name] == "high"
+
+
+def test_simulated_demonstration_is_the_papers_table(tmp_path):
+    program, *_ = run_virtual(['lfd.demonstration="simulation"'])
+    assert phases(program) == ["HOME", "UNLEARN", "SIMULATE", "HOME", "IMITATE", "DONE"]
+    x = program.history["x"]
+    assert len(x) == 12
+    # rows 1..11 are Eq. (8) from the unlearned row with pattern 1 (Table 3's process)
+    ref = eq8_history(x[0], [1.0] * 11)
+    assert max(abs(float(r) - v) for row, rr in zip(x, ref, strict=True)
+               for v, r in zip(row, rr, strict=True)) < 1e-12
+    assert x[2][0] == pytest.approx(0.75, abs=1e-3)  # Section 5.3: third state x = 0.75
+    assert program.history["y"][2][3] == pytest.approx(0.1875, abs=1e-3)  # y = 0.1875
+
+
+def test_closed_loop_imitation_survives_a_push_and_a_new_target():
+    pushed = {}
+
+    def hook(rt):
+        p, st = rt.program, rt.device.device.station
+        im = p.imitation
+        if im is not None and im.step == "move" and im.n == 3 and "push" not in pushed:
+            pushed["push"] = st.plant.x.x
+            st.plant.x.displace(-150.0)  # someone shoves the carriage back
+            rt.pending.append("target x=520")  # and the operator moves the goal
+
+    program, *_ = run_virtual(['lfd.demonstration="simulation"',
+                               'lfd.imitation="closed_loop"'], hook=hook)
+    assert "push" in pushed
+    assert program.phase is Phase.DONE and program.fault is None
+    bound = workpiece_bound_mm(program.profile)
+    wx, wy = program.summary()["workpiece_mm"]
+    assert abs(wx - 520.0) <= bound
+    assert abs(wy - program.goal["y"] * 500.0) <= bound
+    # every state after the push is Eq. (8) of cell k21 (lF = 1, fed by the goal pattern)
+    # applied to where the axis really was: (520 + measured) / 2; the last one is the goal
+    results = program.imitation.results
+    later = [r for r in results if r.n >= 4]
+    for previous, r in zip(results[2:], later[:-1], strict=False):
+        assert r.target_mm[0] == pytest.approx((520.0 + previous.reached_mm[0]) / 2)
+    assert later[-1].target_mm[0] == pytest.approx(520.0)
+    assert len(results) < 40  # it converged, it did not run into the step limit
+
+
+def test_replay_mode_does_not_recompute_after_a_push():
+    def hook(rt):
+        im = rt.program.imitation
+        if im is not None and im.step == "move" and im.n == 3 and not hasattr(hook, "done"):
+            hook.done = True
+            rt.device.device.station.plant.x.displace(-150.0)
+
+    program, *_ = run_virtual(['lfd.demonstration="simulation"'], hook=hook)
+    summary = program.summary()
+    assert [r["target_mm"] for r in summary["imitation"]] == [
+        list(s) for s in summary["transition_states_mm"][1:]]
+
+
+def test_wire_break_faults_the_axis_and_resume_completes():
+    seen = {}
+
+    def hook(rt):
+        p, st = rt.program, rt.device.device.station
+        slot = rt.schedule.slot
+        if p.imitation is not None and p.imitation.n == 2 and "break" not in seen:
+            seen["break"] = slot
+            st.write_holding({"fault_inject": 1})
+        if p.phase is Phase.HOLD and "repair" in seen and "resume" not in seen:
+            seen["resume"] = slot
+            rt.pending.append("resume")
+        if "break" in seen and "repair" not in seen and slot > seen["break"] + 50:
+            seen["repair"] = slot
+            st.write_holding({"fault_inject": 0})
+
+    program, _, recorder, _ = run_virtual(['lfd.demonstration="simulation"'], hook=hook)
+    fault_events = [(s, t) for s, t in program.events if "wire break" in t]
+    assert fault_events[0][1] == "phase FAULT: fault: x transducer: wire break (raw 32767)"
+    assert fault_events[0][0] == seen["break"]  # the same cycle the word arrived
+    # from that cycle until the resume, no valve moves
+    held = [o for slot, o in recorder.written if seen["break"] <= slot < seen["resume"]]
+    assert held and all(not any(o.bits[v] for v in VALVES) for o in held)
+    assert program.phase is Phase.DONE
+    assert phases(program)[-5:] == ["FAULT", "HOLD", "HOME", "IMITATE", "DONE"]
+    assert "resume: home, then IMITATE" in [t for _, t in program.events]
+    assert program.summary()["workpiece_mm"] is not None
+
+
+def test_stop_command_leaves_the_valves_safe():
+    def hook(rt):
+        if rt.program.phase is Phase.DEMO_X and rt.schedule.slot > 150:
+            rt.pending.append("stop")
+
+    program, device, recorder, _ = run_virtual(hook=hook)
+    assert program.phase is Phase.DONE
+    assert not any(recorder.written[-1][1].bits[v] for v in VALVES)
+    assert not any(device.station.output_bits()[v] for v in VALVES)
+
+
+def test_bound_is_the_band_plus_four_sigma():
+    p = profile.load()
+    assert workpiece_bound_mm(p) == pytest.approx(4.0 + 4 * 0.3)
+    assert not math.isnan(workpiece_bound_mm(p))

@@ -1,0 +1,86 @@
+"""Profiles: the shipped ones load; every kind of mistake is named with file, key and value."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hil import profile
+from hil.profile import DEFAULT_PROFILE, PROFILE_DIR, ProfileError
+
+SHIPPED = sorted(PROFILE_DIR.glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_shipped_profiles_load(path):
+    p = profile.load(path)
+    assert p.station
+    assert p.cycle.period_s > p.modbus.timeout_s
+
+
+def test_default_profile_is_the_emulated_gantry():
+    p = profile.load()
+    assert p.path == DEFAULT_PROFILE
+    assert p.start_emulator
+    assert p.axes == {"x": 700.0, "y": 500.0}
+    assert p.lfd.trajectory == ("k21", "k14")
+
+
+def bad(tmp_path: Path, old: str, new: str) -> Path:
+    text = DEFAULT_PROFILE.read_text()
+    assert old in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("period_ms = 10", "period_ms = \"fast\"", r"key cycle.period_ms: expected a number, got 'fast'"),
+        ("period_ms = 10", "period_ms = 2", r"key modbus.timeout_ms: 3 ms does not fit in the cycle of 2 ms"),
+        ("lf = 1.0", "lf = 0", r"key lfd.lf: 0 is outside \(0, 1\]"),
+        ("trajectory = [\"k21\", \"k14\"]", "trajectory = [\"k21\", \"k19\"]", r"key lfd.trajectory: \['k21', 'k19'\]"),
+        ("x_retract = 1 ", "x_retract = 0 ", r"key io.coils.x_retract: address 0 is already used by x_extend"),
+        ("magnet = 5", "magnet_typo = 5", r"key io.coils.magnet: missing"),
+        ("seed = 1", "seed = 1\nsede = 2", r"key plant.sede: unknown key"),
+        ("stroke_mm = 720", "stroke_mm = 650", r"key plant.x.stroke_mm: 650 is shorter"),
+        ("imitation = \"replay\"", "imitation = \"mirror\"", r"'mirror' is not one of replay, closed_loop"),
+        ("listen = [\"tcp/127.0.0.1:0\"]", "listen = [\"127.0.0.1:0\"]", r"endpoint '127.0.0.1:0'"),
+        ("[axes.y]\nlength_mm = 500", "[axes.y]", r"key axes.y.length_mm: missing"),
+    ],
+)
+def test_bad_profiles_name_file_key_and_problem(tmp_path, old, new, message):
+    path = bad(tmp_path, old, new)
+    with pytest.raises(ProfileError, match=message) as info:
+        profile.load(path)
+    assert str(info.value).startswith(f"{path}: ")
+
+
+def test_not_toml_and_missing_file(tmp_path):
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[cycle\nperiod_ms = 10")
+    with pytest.raises(ProfileError, match="not valid TOML"):
+        profile.load(broken)
+    with pytest.raises(ProfileError, match="cannot read the profile"):
+        profile.load(tmp_path / "nope.toml")
+
+
+def test_overrides_are_validated_like_the_file():
+    p = profile.load(overrides=["lfd.imitation=closed_loop", "plant.seed=7"])
+    assert p.lfd.imitation == "closed_loop" and p.plant.seed == 7
+    with pytest.raises(ProfileError, match=r"key cycle\.period_ms: -1 is outside"):
+        profile.load(overrides=["cycle.period_ms=-1"])
+    with pytest.raises(ProfileError, match=r"expected KEY\.PATH=VALUE"):
+        profile.load(overrides=["cycle.period_ms"])
+
+
+def test_hil_run_with_a_bad_profile_exits_2_with_one_line(tmp_path):
+    path = bad(tmp_path, "lf = 1.0", "lf = 1.5")
+    r = subprocess.run([sys.executable, "-m", "hil.cli", "run", "--profile", str(path)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr
+    assert str(path) in lines[0] and "lfd.lf" in lines[0] and "1.5" in lines[0]

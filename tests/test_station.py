@@ -1,0 +1,137 @@
+"""The emulated station: plant dynamics, transducer, PLC watchdog, tutor, determinism."""
+
+import pytest
+
+from hil import profile
+from hil.lfd import Phase
+from hil.s7_analog import S7_NOMINAL, to_signed
+from tools.gantry import Outputs, Plant, stopping_distance
+from tools.station import Station
+
+
+@pytest.fixture
+def cfg():
+    return profile.load()
+
+
+def run_until(plant, condition, limit_s=5.0):
+    steps = int(limit_s / plant.cfg.step_s)
+    for _ in range(steps):
+        if condition():
+            return plant.time_s
+        plant.step()
+    raise AssertionError("condition not reached")
+
+
+def test_full_stroke_takes_one_to_two_seconds(cfg):
+    """The issue's "a stroke in roughly 1-2 s", from the profile's parameters."""
+    for axis in ("x", "y"):
+        plant = Plant(cfg.plant)
+        plant.apply(Outputs(**{f"{axis}_extend": True}))
+        a = getattr(plant, axis)
+        t = run_until(plant, lambda a=a: a.at_max)
+        assert 1.0 <= t <= 2.0, (axis, t)
+        assert a.x <= a.cfg.stroke_mm  # the end stop holds
+
+
+def test_closing_the_valve_overshoots_and_settles_past_the_closing_point(cfg):
+    plant = Plant(cfg.plant)
+    plant.apply(Outputs(x_extend=True))
+    run_until(plant, lambda: plant.x.x >= 300)
+    closed_at = plant.x.x
+    plant.apply(Outputs())
+    peak = closed_at
+    for _ in range(2000):
+        plant.step()
+        peak = max(peak, plant.x.x)
+    assert peak > closed_at + 10  # the air keeps pushing after the valve is told to close
+    assert closed_at < plant.x.x <= peak  # and it settles past where it was closed
+    assert plant.x.v == 0.0
+    assert stopping_distance(cfg.plant.x, cfg.plant.step_s) > 10
+
+
+def test_transducer_words(cfg):
+    plant = Plant(cfg.plant)
+    plant.x.displace(700.0)
+    raws = []
+    for _ in range(200):
+        plant.step()
+        raws.append(plant.raw_positions()[0])
+    mean = sum(raws) / len(raws)
+    assert abs(mean - S7_NOMINAL) < 0.1 / 700 * S7_NOMINAL * 10  # within ~1 mm on average
+    assert max(raws) != min(raws)  # noisy
+    plant.x.wire_break = True
+    assert plant.raw_positions()[0] == 32767
+
+
+def test_same_seed_same_run(cfg):
+    def readings(seed):
+        p = Plant(profile.load(overrides=[f"plant.seed={seed}"]).plant)
+        p.apply(Outputs(x_extend=True, y_extend=True))
+        out = []
+        for _ in range(500):
+            p.step()
+            out.append(p.raw_positions())
+        return out
+
+    assert readings(3) == readings(3)
+    assert readings(3) != readings(4)
+
+
+def test_plc_watchdog_drops_the_valves_and_keeps_the_magnet(cfg):
+    st = Station(cfg)
+    st.write_holding({"heartbeat": 1})
+    st.command({"x_extend": True, "magnet": True})
+    st.step()
+    assert st.outputs().x_extend and st.outputs().magnet
+    steps = int(cfg.plant.watchdog_s / cfg.plant.step_s) + 2
+    for _ in range(steps):
+        st.step()
+    assert not st.outputs().x_extend and st.outputs().magnet
+    assert st.watchdog_tripped and st.watchdog_trips == 1
+    assert st.holding_words()["status"] & 2
+    st.write_holding({"heartbeat": 2})  # the bridge is back
+    assert st.outputs().x_extend
+
+
+def test_status_and_counters_are_read_only_to_the_bridge(cfg):
+    st = Station(cfg)
+    st.write_holding({"watchdog_trips": 99, "lfd_phase": 3})
+    assert st.holding_words()["watchdog_trips"] == 0
+    assert st.holding["lfd_phase"] == 3
+
+
+def test_workpiece_is_carried_by_the_magnet(cfg):
+    st = Station(cfg)
+    st.command({"z_down": True})
+    for k in range(400):
+        st.write_holding({"heartbeat": k + 1})
+        st.step()
+    st.command({"z_down": True, "magnet": True})
+    st.step()
+    assert st.plant.held
+    st.command({"magnet": True, "x_extend": True})
+    for _ in range(300):
+        st.write_holding({"heartbeat": st.plant.steps + 1000})
+        st.step()
+    assert st.plant.workpiece[0] == pytest.approx(st.plant.x.x)
+    words = st.holding_words()
+    assert to_signed(words["workpiece_x"]) == round(st.plant.x.x * 10)
+
+
+def test_tutor_demonstrates_only_when_asked(cfg):
+    st = Station(cfg)
+    st.write_holding({"heartbeat": 1})
+    for _ in range(1000):
+        st.step()
+    assert not any(vars(st.plant.joystick).values())
+    st.write_holding({"lfd_phase": int(Phase.DEMO_X)})
+    pressed = set()
+    for k in range(3000):
+        j = st.plant.joystick
+        st.command({"x_extend": j.x_plus, "x_retract": j.x_minus})  # the bridge in teleop
+        st.write_holding({"heartbeat": k + 2})
+        st.step()
+        pressed |= {n for n, v in vars(j).items() if v}
+    assert pressed == {"x_plus", "x_minus"}
+    assert st.tutor.strokes >= 1
