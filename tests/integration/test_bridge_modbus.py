@@ -1,0 +1,143 @@
+"""The whole process over Modbus/TCP: the bridge and the S7 emulator as separate processes on
+loopback, a watcher in a third process over Zenoh, and the test itself as a fourth peer."""
+
+import itertools
+import json
+import subprocess
+import sys
+
+import pytest
+from lfd_helpers import eq8_history, workpiece_bound_mm
+
+from hil import profile
+from integration.procs import HIL, Events, Process, read_journal, telemetry_endpoint
+
+RUN_TIMEOUT_S = 240
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    bridge = Process(["run", "--out", str(out), "--timeout", "200"], "bridge",
+                     log=out / "bridge.log")
+    watcher = events = None
+    try:
+        endpoint = telemetry_endpoint(bridge)
+        watcher = Process(["watch", "--connect", endpoint, "--json", "--until-summary",
+                           "--duration", "220"], "watcher", log=out / "watch.jsonl")
+        events = Events(endpoint)
+        events.wait_event(r"phase DEMO_X", 30)
+        queried = {"profile": events.get("hil/gantry1/profile"),
+                   "status": events.get("hil/gantry1/status")}
+        rc = bridge.wait(RUN_TIMEOUT_S)
+        watcher_rc = watcher.wait(60)
+        yield {"out": out, "rc": rc, "watcher_rc": watcher_rc, "bridge": bridge,
+               "summary": json.loads((out / "summary.json").read_text()),
+               "watched": [json.loads(x) for x in (out / "watch.jsonl").read_text().splitlines()
+                           if x.startswith("{")],
+               "queried": queried, "events": events}
+    finally:
+        for p in (bridge, watcher):
+            if p is not None:
+                p.stop()
+        if events is not None:
+            events.close()
+
+
+def test_run_completes_over_modbus(run):
+    assert run["rc"] == 0, "\n".join(run["bridge"].lines[-30:])
+    s = run["summary"]
+    assert s["phase"] == "DONE" and s["fault"] is None
+    assert any("S7 emulator (pid" in line for line in run["bridge"].lines)
+
+
+def test_learned_states_are_the_ipannet_equation(run):
+    s = run["summary"]
+    for axis in ("x", "y"):
+        history, patterns = s["history"][axis], s["patterns"][axis]
+        assert len(patterns) >= 5
+        ref = eq8_history(history[0], patterns)
+        assert max(abs(float(r) - v) for row, rr in zip(history, ref, strict=True)
+                   for v, r in zip(row, rr, strict=True)) < 1e-12
+        strokes = [st for st in s["strokes"] if st["axis"] == axis]
+        assert [st["pattern"] for st in strokes] == patterns
+
+
+def test_imitation_errors_within_the_plant_bound(run):
+    s = run["summary"]
+    bound = workpiece_bound_mm(profile.load())
+    assert len(s["imitation"]) == len(s["transition_states_mm"]) - 1
+    for r in s["imitation"]:
+        assert not r["timed_out"], r
+        assert all(abs(e) <= bound for e in r["workpiece_error_mm"]), r
+    wx, wy = s["workpiece_mm"]
+    tx, ty = s["transition_states_mm"][-1]
+    assert abs(wx - tx) <= bound and abs(wy - ty) <= bound
+
+
+def test_a_second_process_received_the_telemetry(run):
+    assert run["watcher_rc"] == 0
+    watched = run["watched"]
+    states = [m for m in watched if m["key"] == "hil/gantry1/state"]
+    assert len(states) > 1000  # 50 Hz over a minute
+    seqs = [m["seq"] for m in states]
+    missing = sum(b - a - 1 for a, b in itertools.pairwise(seqs))
+    stats = [m for m in watched if m["key"] == "hil/gantry1/stats"]
+    dropped = stats[-1]["telemetry_dropped"]
+    assert missing <= dropped, f"{missing} state samples missing, {dropped} counted as dropped"
+    assert all(b > a for a, b in itertools.pairwise(seqs))
+    sample = states[len(states) // 2]
+    assert set(sample) >= {"phase", "position_mm", "outputs", "mu_e", "mu_ctr", "seq", "slot"}
+    assert len(sample["mu_e"]["x"]) == 4 and len(sample["mu_ctr"]["y"]) == 4
+    texts = [m["text"] for m in watched if m["key"] == "hil/gantry1/event"]
+    assert any("trained after" in t for t in texts)
+    summary = [m for m in watched if m["key"] == "hil/gantry1/summary"]
+    assert summary and summary[0]["workpiece_mm"] == run["summary"]["workpiece_mm"]
+
+
+def test_queryables_serve_profile_and_status(run):
+    q = run["queried"]
+    assert q["profile"]["station"]["name"] == "gantry1"
+    assert q["profile"]["io"]["coils"]["x_extend"] == 0
+    assert q["status"]["phase"] in ("DEMO_X", "HOME", "UNLEARN")
+    assert "lateness_p99_us" in q["status"]
+
+
+def test_journal_replays_bit_for_bit(run):
+    journal = run["out"] / "journal.jsonl"
+    r = subprocess.run([*HIL, "replay", str(journal)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "outputs and program state identical" in r.stdout
+    header, records = read_journal(journal)
+    assert header["profile"]["station"]["name"] == "gantry1"
+    assert [rec["seq"] for rec in records] == list(range(len(records)))
+
+
+def test_replay_catches_a_changed_output(run, tmp_path):
+    journal = run["out"] / "journal.jsonl"
+    lines = journal.read_text().splitlines()
+    k = len(lines) // 2
+    record = json.loads(lines[k])
+    record["out"]["bits"]["x_extend"] = not record["out"]["bits"]["x_extend"]
+    lines[k] = json.dumps(record)
+    tampered = tmp_path / "tampered.jsonl"
+    tampered.write_text("\n".join(lines) + "\n")
+    r = subprocess.run([*HIL, "replay", str(tampered)], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 1
+    assert f"replay differs at seq {record['seq']}" in r.stdout
+
+
+def test_plots_were_written(run):
+    import matplotlib.image
+
+    for name in ("learned_trajectories.png", "imitation.png"):
+        img = matplotlib.image.imread(run["out"] / name)
+        assert img.shape[0] > 300 and img.shape[1] > 600
+
+
+@pytest.mark.parametrize("args", [["replay", "/nonexistent.jsonl"], ["replay", sys.argv[0]]])
+def test_replay_of_a_bad_file_is_one_line(args):
+    r = subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
