@@ -1,0 +1,166 @@
+"""Faults with real processes: the emulator killed and restarted, the bridge killed, a broken
+transducer wire, Ctrl-C while the axes move."""
+
+import signal
+import time
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from hil import profile
+from integration.procs import Events, Process, read_journal, start_emulator, telemetry_endpoint
+
+VALVES = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down")
+P = profile.load()
+COILS = P.io.coils
+HOLDING = P.io.holding_registers
+
+
+def bridge_for(port, out, *extra):
+    return Process(["run", "--out", str(out), "--no-plots", "--timeout", "120",
+                    "--set", "station.start_emulator=false", "--set", f"modbus.port={port}",
+                    "--set", 'lfd.demonstration="simulation"', *extra], "bridge",
+                   log=out / "bridge.log")
+
+
+def coils(client):
+    bits = client.read_coils(0, count=8, device_id=1).bits
+    return {name: bits[address] for name, address in COILS.items()}
+
+
+def wait_for_motion(client, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if any(coils(client)[v] for v in ("x_extend", "x_retract", "y_extend", "y_retract")):
+            return
+        time.sleep(0.01)
+    raise AssertionError("the bridge never drove a valve")
+
+
+@pytest.fixture
+def procs():
+    started = []
+    yield started
+    for p in started:
+        if isinstance(p, Process):
+            p.stop()
+        else:
+            p.close()
+
+
+def test_emulator_killed_and_restarted(tmp_path, procs):
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    bridge = bridge_for(port, tmp_path)
+    procs.append(bridge)
+    events = Events(telemetry_endpoint(bridge))
+    procs.append(events)
+    events.wait_event(r"imitation of", 30)
+    time.sleep(1.0)
+    killed_at = time.perf_counter()
+    emulator.stop()  # SIGKILL: no goodbye on the wire
+    events.wait_event(r"^device fault", 5)
+    events.wait_event(r"phase FAULT: fault: device", 5)
+    time.sleep(1.0)
+    restarted, same = start_emulator(port=port)
+    procs.append(restarted)
+    assert same == port
+    events.wait_event(r"^device back after", 15)
+    events.wait_event(r"phase HOLD", 5)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    time.sleep(0.5)  # holding: the fresh emulator must see no valve driven
+    assert not any(coils(client)[v] for v in VALVES)
+    events.put("hil/gantry1/command", "resume")
+    events.wait_event(r"resume: home, then IMITATE", 5)
+    assert bridge.wait(120) == 0, "\n".join(bridge.lines[-20:])
+    client.close()
+
+    _, records = read_journal(tmp_path / "journal.jsonl")
+    after = [r for r in records if r["t"] >= killed_at]
+    first_bad = next(r for r in after if not r["in"]["ok"])
+    # reported in the first or second cycle that started after the kill
+    assert first_bad["slot"] - after[0]["slot"] <= 1
+    device_events = [m for m in events.of("event") if m["text"].startswith("device fault")]
+    assert device_events[0]["slot"] == first_bad["slot"]
+    # the schedule went on through the outage: a cycle per slot, gaps only where counted
+    back = next(r for r in after if r["in"]["ok"])
+    outage = [r for r in after if first_bad["slot"] <= r["slot"] < back["slot"]]
+    span = outage[-1]["slot"] - outage[0]["slot"] + 1
+    assert len(outage) >= 0.95 * span
+    assert span * P.cycle.period_s >= 1.0  # it lasted the second we waited and more
+    # nothing moved from the fault until the resume
+    resumed = next(r for r in records if "resume" in r["cmd"])
+    held = [r for r in records if first_bad["slot"] <= r["slot"] < resumed["slot"]]
+    assert held and not any(r["out"]["bits"][v] for r in held for v in VALVES)
+    assert records[-1]["state"]["phase"] == "DONE"
+
+
+def test_bridge_killed_the_plc_watchdog_drops_the_valves(tmp_path, procs):
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    bridge = bridge_for(port, tmp_path)
+    procs.append(bridge)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    wait_for_motion(client)
+    bridge.stop()  # SIGKILL: no safe state written by the bridge
+    killed = time.monotonic()
+    dropped_after = None
+    while time.monotonic() - killed < 5.0:
+        if not any(coils(client)[v] for v in VALVES):
+            dropped_after = time.monotonic() - killed
+            break
+        time.sleep(0.005)
+    assert dropped_after is not None, "valves still driven 5 s after the bridge died"
+    data = client.read_holding_registers(0, count=10, device_id=1).registers
+    assert data[HOLDING["status"]] & 2  # watchdog tripped
+    assert data[HOLDING["watchdog_trips"]] >= 1
+    assert coils(client)["magnet"]  # the carried workpiece is not dropped
+    client.close()
+    print(f"valves dropped {dropped_after * 1000:.0f} ms after the bridge was killed "
+          f"(watchdog {P.plant.watchdog_s * 1000:.0f} ms)")
+
+
+def test_wire_break_faults_the_axis(tmp_path, procs):
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    bridge = bridge_for(port, tmp_path)
+    procs.append(bridge)
+    events = Events(telemetry_endpoint(bridge))
+    procs.append(events)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    wait_for_motion(client)
+    client.write_register(HOLDING["fault_inject"], 1, device_id=1)
+    event = events.wait_event(r"fault: x transducer: wire break \(raw 32767\)", 5)
+    time.sleep(0.3)
+    assert not any(coils(client)[v] for v in VALVES)
+    client.write_register(HOLDING["fault_inject"], 0, device_id=1)
+    events.wait_event(r"phase HOLD", 5)
+    bridge.signal(signal.SIGINT)
+    assert bridge.wait(30) == 130
+    assert not any(coils(client)[v] for v in VALVES)
+    client.close()
+    _, records = read_journal(tmp_path / "journal.jsonl")
+    broken = next(r for r in records if r["in"]["words"]["x_position"] == 32767)
+    assert broken["slot"] == event["slot"]  # the fault came in the cycle that read the word
+    assert not any(broken["out"]["bits"][v] for v in VALVES)
+
+
+def test_ctrl_c_while_moving_leaves_the_valves_safe(tmp_path, procs):
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    bridge = bridge_for(port, tmp_path)
+    procs.append(bridge)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    wait_for_motion(client)
+    bridge.signal(signal.SIGINT)
+    assert bridge.wait(30) == 130
+    assert not any(coils(client)[v] for v in VALVES)
+    client.close()
+    assert any("phase DONE: stopped by the operator" in line for line in bridge.lines)
+    _, records = read_journal(tmp_path / "journal.jsonl")
+    assert "stop" in records[-1]["cmd"]
+    assert not any(records[-1]["out"]["bits"][v] for v in VALVES)
