@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/hil paper --out out/paper
+	$(VENV)/bin/hil run
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

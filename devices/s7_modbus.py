@@ -153,7 +153,7 @@ class S7ModbusDevice(Device):
         bits = [False] * self.coils.count
         for name, offset in self.coils.names.items():
             bits[offset] = outputs.bits.get(name, False)
-        try:
+        try:  # heartbeat first: it clears a tripped PLC watchdog before the valves are set
             self.client.write_registers(self.hr_out.start, data)
             self.client.write_coils(self.coils.start, bits)
         except DeviceOperationError as exc:

@@ -325,9 +325,12 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
         reconnect_delay_s=m.number("reconnect_delay_ms", 50, low=1) / 1000,
         reconnect_delay_max_s=m.number("reconnect_delay_max_ms", 1000, low=1) / 1000,
     )
-    if modbus.timeout_s >= cycle.period_s:
-        raise m.fail("timeout_ms", f"{modbus.timeout_s * 1000:g} ms does not fit in the "
-                                   f"cycle of {period_ms:g} ms")
+    # a cycle waits at most for one timed-out read and one timed-out write: the first failing
+    # request ends the read, and the write gives up at its first too
+    if 2 * modbus.timeout_s >= cycle.period_s:
+        raise m.fail("timeout_ms", f"{modbus.timeout_s * 1000:g} ms: twice that (a failed read "
+                                   f"and a failed write) does not fit in the cycle of "
+                                   f"{period_ms:g} ms")
     m.finish()
 
     io_table = r.table("io")

@@ -115,3 +115,14 @@ def test_bench_cells_json():
     for key in ("net8_step_us", "step_1e6_ratio", "net8_python_step_us"):
         assert figures[key] > 0
     assert figures["step_1e6_allocations_of_size_n"] == 0
+
+
+def test_bench_cycle_json_has_the_documented_keys():
+    r = hil("bench", "cycle", "--json", "--quick", timeout=300)
+    assert r.returncode == 0, r.stderr
+    figures = json.loads(r.stdout)
+    for key in ("lateness_p50_us", "lateness_p99_us", "naive_lateness_p50_us",
+                "period_error_pct", "io_ratio_vs_raw", "publish_p50_us"):
+        assert isinstance(figures[key], float), key
+    assert figures["driver_faults"] == 0
+    assert set(figures["periods"]) == {"2ms", "10ms"}

@@ -1,0 +1,247 @@
+"""``hil bench cycle``: the cycle runtime against naive loops, measured in one run.
+
+For periods of 2 ms and 10 ms:
+- wake-up lateness (p50/p99/max) and skipped slots of the runtime's schedule (absolute
+  deadlines, sleep then spin), next to a naive ``time.sleep(period)`` loop doing the same work;
+  lateness of the naive loop is how late it wakes against the slot it should keep;
+- the mean period error over the run: (last start - first start) / cycles against the period
+  (the naive loop drifts by its per-cycle oversleep plus the work);
+- the per-cycle I/O time of the S7 driver (``read`` + ``write``, five requests) against the S7
+  emulator in its own process, next to a minimal hand-written Modbus/TCP client over a raw
+  socket doing the same five requests to the same server, in alternating blocks;
+- the cost of the telemetry publish inside the cycle, as the runtime does it (a state sample
+  handed to the publisher), at the 10 ms period.
+
+Targets: mean period error below 0.01 %, I/O within 1.3x of the raw client, publish p50 below
+10 us. ``--json`` prints one object with the 10 ms figures under the documented keys and all
+figures under ``periods``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import struct
+import subprocess
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from devices.s7_modbus import S7ModbusDevice
+from hil import profile as profile_mod
+from hil.cycle import RealClock, Schedule
+from hil.image import OutputImage
+from hil.net import figure9_network
+
+PERIODS_MS = (2.0, 10.0)
+
+
+def work() -> None:
+    """Stand-in for the program step: the Figure 9 network stepped once."""
+    _NET.step({"x": 0.7, "y": 0.3})
+
+
+_NET = figure9_network()
+
+
+def percentiles(values: list[float]) -> dict[str, float]:
+    a = np.asarray(values) * 1e6
+    return {"p50_us": float(np.percentile(a, 50)), "p99_us": float(np.percentile(a, 99)),
+            "max_us": float(a.max())}
+
+
+def runtime_loop(period: float, cycles: int) -> dict[str, Any]:
+    clock = RealClock()
+    schedule = Schedule(period, clock.now() + period)
+    lateness: list[float] = []
+    starts: list[float] = []
+    while len(starts) < cycles:
+        deadline = schedule.deadline()
+        clock.wait_until(deadline)
+        start = clock.now()
+        lateness.append(start - deadline)
+        starts.append(start)
+        work()
+        schedule.finish(clock.now())
+    # over slots, not cycles: a skipped slot is time the schedule kept, not a longer period
+    mean_period = (starts[-1] - starts[0]) / (schedule.slot - 1)
+    return {**{f"lateness_{k}": v for k, v in percentiles(lateness).items()},
+            "skipped_slots": schedule.skipped,
+            "period_error_pct": (mean_period - period) / period * 100,
+            "timer_slack_lowered": clock.timer_slack_lowered}
+
+
+def naive_loop(period: float, cycles: int) -> dict[str, Any]:
+    lateness: list[float] = []
+    starts: list[float] = []
+    t_prev = time.perf_counter()
+    for _ in range(cycles):
+        time.sleep(period)
+        start = time.perf_counter()
+        lateness.append(start - (t_prev + period))  # woke this late for the slot it kept
+        starts.append(start)
+        t_prev = start
+        work()
+    mean_period = (starts[-1] - starts[0]) / (len(starts) - 1)
+    return {**{f"lateness_{k}": v for k, v in percentiles(lateness).items()},
+            "period_error_pct": (mean_period - period) / period * 100}
+
+
+class RawClient:
+    """The minimal Modbus/TCP client: struct.pack, sendall, recv until the length is in."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.create_connection(("127.0.0.1", port))
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.tid = 0
+
+    def request(self, pdu: bytes) -> bytes:
+        self.tid = (self.tid + 1) & 0xFFFF
+        self.sock.sendall(struct.pack(">HHHB", self.tid, 0, len(pdu) + 1, 1) + pdu)
+        data = b""
+        while len(data) < 6 or len(data) < 6 + struct.unpack(">H", data[4:6])[0]:
+            data += self.sock.recv(260)
+        return data[7:]
+
+    def cycle(self, spans: dict[str, tuple[int, int]]) -> None:
+        for fc, span in ((2, spans["di"]), (4, spans["ir"]), (3, spans["hr"])):
+            self.request(struct.pack(">BHH", fc, *span))
+        a, n = spans["hr_out"]
+        self.request(struct.pack(f">BHHB{n}H", 16, a, n, 2 * n, *([1] * n)))
+        a, n = spans["coils"]
+        self.request(struct.pack(">BHHBB", 15, a, n, 1, 0))
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def io_comparison(cycles: int) -> dict[str, Any]:
+    profile = profile_mod.load()
+    emulator = subprocess.Popen([sys.executable, "-m", "hil.cli", "emulate", "s7", "--port",
+                                 "0"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert emulator.stdout is not None
+        line = emulator.stdout.readline()
+        port = int(line.rsplit(":", 1)[1])
+        config = profile_mod.load(overrides=[f"modbus.port={port}", "modbus.timeout_ms=9"])
+        device = S7ModbusDevice(config.modbus, config.io)
+        device.configure()
+        device.activate()
+        raw = RawClient(port)
+        spans = {"di": (device.di.start, device.di.count), "ir": (device.ir.start,
+                 device.ir.count), "hr": (device.hr.start, device.hr.count),
+                 "hr_out": (device.hr_out.start, device.hr_out.count),
+                 "coils": (device.coils.start, device.coils.count)}
+        outputs = OutputImage(dict.fromkeys(profile.io.coils, False),
+                              {"heartbeat": 1, "lfd_phase": 0})
+        driver_t: list[float] = []
+        raw_t: list[float] = []
+        faults = 0
+        block = 50
+        clock = time.perf_counter
+        for k in range(cycles // block):
+            for _ in range(block):
+                outputs.data["heartbeat"] = (outputs.data["heartbeat"] + 1) & 0xFFFF
+                if k % 2 == 0:
+                    t0 = clock()
+                    image = device.read()
+                    device.write(outputs)
+                    driver_t.append(clock() - t0)
+                    faults += not image.ok
+                else:
+                    t0 = clock()
+                    raw.cycle(spans)
+                    raw_t.append(clock() - t0)
+        raw.close()
+        device.shutdown()
+    finally:
+        emulator.terminate()
+        emulator.wait(10)
+    d, r = percentiles(driver_t), percentiles(raw_t)
+    return {"driver_io_p50_us": d["p50_us"], "driver_io_p99_us": d["p99_us"],
+            "raw_io_p50_us": r["p50_us"], "raw_io_p99_us": r["p99_us"],
+            "io_ratio_vs_raw": d["p50_us"] / r["p50_us"], "driver_faults": faults}
+
+
+def publish_cost(period: float, cycles: int) -> dict[str, float]:
+    """Telemetry.publish of a state sample inside a real-time loop, as the runtime does it."""
+    from hil.lfd import Program
+    from hil.telemetry import Telemetry
+
+    profile = profile_mod.load()
+    program = Program(profile)
+    telemetry = Telemetry(profile.telemetry, "bench", {}, dict)
+    clock = RealClock()
+    schedule = Schedule(period, clock.now() + period)
+    costs: list[float] = []
+    cx, cy = program.cascades["x"], program.cascades["y"]
+    bits = dict.fromkeys(profile.io.coils, False)
+    try:
+        for slot in range(cycles):
+            clock.wait_until(schedule.deadline())
+            work()
+            t0 = time.perf_counter()
+            telemetry.publish("state", (slot, "BENCH", None, True, None, None, bits, cx.inputs,
+                                        cx.outputs, cy.inputs, cy.outputs), lambda s: {"s": 0})
+            costs.append(time.perf_counter() - t0)
+            telemetry.flush()
+            schedule.finish(clock.now())
+    finally:
+        telemetry.close()
+    return {"publish_p50_us": percentiles(costs)["p50_us"],
+            "publish_p99_us": percentiles(costs)["p99_us"],
+            "publish_dropped": telemetry.dropped}
+
+
+def measure(quick: bool) -> dict[str, Any]:
+    seconds = 2.0 if quick else 8.0
+    periods: dict[str, Any] = {}
+    for ms in PERIODS_MS:
+        period = ms / 1000
+        cycles = int(seconds / period)
+        periods[f"{ms:g}ms"] = {"runtime": runtime_loop(period, cycles),
+                                "naive": naive_loop(period, cycles)}
+    io = io_comparison(400 if quick else 4000)
+    pub = publish_cost(0.010, int(seconds / 0.010))
+    ten = periods["10ms"]
+    return {
+        "lateness_p50_us": ten["runtime"]["lateness_p50_us"],
+        "lateness_p99_us": ten["runtime"]["lateness_p99_us"],
+        "lateness_max_us": ten["runtime"]["lateness_max_us"],
+        "skipped_slots": ten["runtime"]["skipped_slots"],
+        "naive_lateness_p50_us": ten["naive"]["lateness_p50_us"],
+        "naive_lateness_p99_us": ten["naive"]["lateness_p99_us"],
+        "period_error_pct": ten["runtime"]["period_error_pct"],
+        "naive_period_error_pct": ten["naive"]["period_error_pct"],
+        **io, **pub, "periods": periods,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    r = measure(args.quick)
+    if args.json:
+        print(json.dumps(r, sort_keys=True))
+        return 0
+    for name, p in r["periods"].items():
+        rt, nv = p["runtime"], p["naive"]
+        print(f"period {name}:")
+        print(f"  runtime  lateness p50 {rt['lateness_p50_us']:8.1f} us  p99 "
+              f"{rt['lateness_p99_us']:8.1f} us  max {rt['lateness_max_us']:9.1f} us  skipped "
+              f"{rt['skipped_slots']}  mean period error {rt['period_error_pct']:+.5f} %")
+        print(f"  naive    lateness p50 {nv['lateness_p50_us']:8.1f} us  p99 "
+              f"{nv['lateness_p99_us']:8.1f} us  max {nv['lateness_max_us']:9.1f} us  "
+              f"           mean period error {nv['period_error_pct']:+.5f} %")
+    print(f"S7 driver I/O per cycle: p50 {r['driver_io_p50_us']:.0f} us (p99 "
+          f"{r['driver_io_p99_us']:.0f}); raw socket client p50 {r['raw_io_p50_us']:.0f} us "
+          f"(p99 {r['raw_io_p99_us']:.0f}); ratio {r['io_ratio_vs_raw']:.2f} "
+          f"(target <= 1.3); driver faults {r['driver_faults']}")
+    print(f"telemetry publish in the cycle: p50 {r['publish_p50_us']:.1f} us, p99 "
+          f"{r['publish_p99_us']:.1f} us (target p50 < 10 us)")
+    print(f"targets at 10 ms: period error {abs(r['period_error_pct']):.5f} % "
+          f"({'met' if abs(r['period_error_pct']) < 0.01 else 'MISSED'}), I/O ratio "
+          f"{'met' if r['io_ratio_vs_raw'] <= 1.3 else 'MISSED'}, publish "
+          f"{'met' if r['publish_p50_us'] < 10 else 'MISSED'}")
+    return 0
