@@ -126,7 +126,7 @@ def io_comparison(cycles: int) -> dict[str, Any]:
         assert emulator.stdout is not None
         line = emulator.stdout.readline()
         port = int(line.rsplit(":", 1)[1])
-        config = profile_mod.load(overrides=[f"modbus.port={port}", "modbus.timeout_ms=9"])
+        config = profile_mod.load(overrides=[f"modbus.port={port}", "modbus.timeout_ms=4"])
         device = S7ModbusDevice(config.modbus, config.io)
         device.configure()
         device.activate()
