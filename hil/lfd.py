@@ -57,6 +57,23 @@ class Phase(enum.IntEnum):
 
 DEMO_AXIS = {Phase.DEMO_X: "x", Phase.DEMO_Y: "y"}
 
+GRIPPER_STEPS = {
+    # step: (Z down, magnet, done when, next step). Pick at the origin, then "move" through
+    # the transition states, then put down.
+    "z_down": (True, False, "z_down", "grip"),
+    "grip": (True, True, "timer", "lift"),
+    "lift": (False, True, "z_up", "move"),
+    "place": (True, True, "z_down", "release"),
+    "release": (True, False, "timer", "raise"),
+    "raise": (False, False, "z_up_and_timer", "done"),
+}
+
+
+def workpiece_mm(inputs: InputImage) -> tuple[float, float]:
+    """Where the station says the workpiece is (data block words, 0.1 mm)."""
+    return (to_signed(inputs.data["workpiece_x"]) / 10,
+            to_signed(inputs.data["workpiece_y"]) / 10)
+
 
 @dataclass(frozen=True)
 class Stroke:
@@ -427,47 +444,29 @@ class Program:
     def _imitate(self, inputs: InputImage, bits: dict[str, bool]) -> None:
         im = self.imitation
         assert im is not None
-        cfg = self.cfg
-        z_cycles = max(1, round(cfg.z_time_s / self.period))
         im.timer += 1
-        if im.step == "z_down":
-            bits["z_down"] = True
-            if inputs.bits["z_down"]:
-                im.step, im.timer = "grip", 0
-        elif im.step == "grip":
-            bits["z_down"] = True
-            bits["magnet"] = True
-            if im.timer >= z_cycles:
-                im.step, im.timer = "lift", 0
-        elif im.step == "lift":
-            bits["magnet"] = True
-            if inputs.bits["z_up"]:
-                im.step, im.timer = "move", 0
-                self._begin_move(im)
-        elif im.step == "move":
+        if im.step == "move":
             bits["magnet"] = True
             self._move(im, inputs, bits)
-        elif im.step == "place":
-            bits["magnet"] = True
-            bits["z_down"] = True
-            if inputs.bits["z_down"]:
-                im.step, im.timer = "release", 0
-        elif im.step == "release":
-            bits["z_down"] = True
-            bits["magnet"] = False
-            if im.timer >= z_cycles:
-                im.step, im.timer = "raise", 0
-        elif im.step == "raise":
-            bits["magnet"] = False
-            if inputs.bits["z_up"] and im.timer >= z_cycles:
-                wx = to_signed(inputs.data["workpiece_x"]) / 10
-                wy = to_signed(inputs.data["workpiece_y"]) / 10
-                im.workpiece_mm = (wx, wy)
-                final = im.results[-1].target_mm if im.results else (0.0, 0.0)
-                self._event(f"workpiece put down at ({wx:.1f}, {wy:.1f}) mm, "
-                            f"{math.hypot(wx - final[0], wy - final[1]):.1f} mm from the "
-                            f"final transition state")
-                self._next_phase()
+            return
+        z_down, magnet, until, following = GRIPPER_STEPS[im.step]
+        bits["z_down"], bits["magnet"] = z_down, magnet
+        waited = im.timer >= max(1, round(self.cfg.z_time_s / self.period))
+        done = {"z_down": inputs.bits["z_down"], "timer": waited,
+                "z_up": inputs.bits["z_up"], "z_up_and_timer": inputs.bits["z_up"] and waited}
+        if not done[until]:
+            return
+        im.step, im.timer = following, 0
+        if following == "move":
+            self._begin_move(im)
+        elif following == "done":
+            im.workpiece_mm = workpiece_mm(inputs)
+            wx, wy = im.workpiece_mm
+            final = im.results[-1].target_mm if im.results else (0.0, 0.0)
+            self._event(f"workpiece put down at ({wx:.1f}, {wy:.1f}) mm, "
+                        f"{math.hypot(wx - final[0], wy - final[1]):.1f} mm from the "
+                        f"final transition state")
+            self._next_phase()
 
     def _begin_move(self, im: Imitation) -> None:
         target = self._next_target(im)
@@ -492,9 +491,8 @@ class Program:
         timed_out = im.timer * self.period > cfg.move_timeout_s
         if arrived or timed_out:
             reached = (self._mm("x"), self._mm("y"))
-            workpiece = (to_signed(inputs.data["workpiece_x"]) / 10,
-                         to_signed(inputs.data["workpiece_y"]) / 10)
-            im.results.append(StateResult(im.n, target, reached, workpiece, timed_out))
+            im.results.append(StateResult(im.n, target, reached, workpiece_mm(inputs),
+                                          timed_out))
             im.n += 1
             self._valves(bits, "x", 0)
             self._valves(bits, "y", 0)

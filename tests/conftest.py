@@ -4,8 +4,12 @@ rational arithmetic, written independently of hil.cell."""
 from __future__ import annotations
 
 import csv
+import threading
+import time
 from fractions import Fraction
 from pathlib import Path
+
+import pytest
 
 DATA = Path(__file__).parent / "data"
 
@@ -28,3 +32,22 @@ def eq9(mu1: Fraction, mu_e: Fraction, lf: Fraction) -> Fraction:
 
 def decimals(text: str) -> int:
     return len(text.partition(".")[2])
+
+
+@pytest.fixture(autouse=True)
+def no_threads_left_behind(request):
+    """A unit test must not leave threads running (a telemetry publisher, a fake server).
+    Integration tests share processes across a module and are checked by their fixtures."""
+    if "integration" in request.node.nodeid:
+        yield
+        return
+    before = set(threading.enumerate())
+    yield
+    deadline = time.monotonic() + 2.0
+    while True:
+        left = [t for t in threading.enumerate()
+                if t not in before and t.is_alive()]
+        if not left or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
+    assert not left, f"threads left behind: {[t.name for t in left]}"

@@ -37,6 +37,18 @@ def wait_for_motion(client, timeout=30.0):
     raise AssertionError("the bridge never drove a valve")
 
 
+def started(tmp_path, procs):
+    """An emulator, a bridge on it, and a Modbus client of the test's own, all cleaned up."""
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    bridge = bridge_for(port, tmp_path)
+    procs.append(bridge)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    procs.append(client)
+    return emulator, port, bridge, client
+
+
 @pytest.fixture
 def procs():
     started = []
@@ -97,12 +109,7 @@ def test_emulator_killed_and_restarted(tmp_path, procs):
 
 
 def test_bridge_killed_the_plc_watchdog_drops_the_valves(tmp_path, procs):
-    emulator, port = start_emulator()
-    procs.append(emulator)
-    bridge = bridge_for(port, tmp_path)
-    procs.append(bridge)
-    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
-    client.connect()
+    _, _, bridge, client = started(tmp_path, procs)
     wait_for_motion(client)
     bridge.stop()  # SIGKILL: no safe state written by the bridge
     killed = time.monotonic()
@@ -117,20 +124,14 @@ def test_bridge_killed_the_plc_watchdog_drops_the_valves(tmp_path, procs):
     assert data[HOLDING["status"]] & 2  # watchdog tripped
     assert data[HOLDING["watchdog_trips"]] >= 1
     assert coils(client)["magnet"]  # the carried workpiece is not dropped
-    client.close()
     print(f"valves dropped {dropped_after * 1000:.0f} ms after the bridge was killed "
           f"(watchdog {P.plant.watchdog_s * 1000:.0f} ms)")
 
 
 def test_wire_break_faults_the_axis(tmp_path, procs):
-    emulator, port = start_emulator()
-    procs.append(emulator)
-    bridge = bridge_for(port, tmp_path)
-    procs.append(bridge)
+    _, _, bridge, client = started(tmp_path, procs)
     events = Events(telemetry_endpoint(bridge))
     procs.append(events)
-    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
-    client.connect()
     wait_for_motion(client)
     client.write_register(HOLDING["fault_inject"], 1, device_id=1)
     event = events.wait_event(r"fault: x transducer: wire break \(raw 32767\)", 5)
@@ -141,7 +142,6 @@ def test_wire_break_faults_the_axis(tmp_path, procs):
     bridge.signal(signal.SIGINT)
     assert bridge.wait(30) == 130
     assert not any(coils(client)[v] for v in VALVES)
-    client.close()
     _, records = read_journal(tmp_path / "journal.jsonl")
     broken = next(r for r in records if r["in"]["words"]["x_position"] == 32767)
     assert broken["slot"] == event["slot"]  # the fault came in the cycle that read the word
@@ -149,17 +149,11 @@ def test_wire_break_faults_the_axis(tmp_path, procs):
 
 
 def test_ctrl_c_while_moving_leaves_the_valves_safe(tmp_path, procs):
-    emulator, port = start_emulator()
-    procs.append(emulator)
-    bridge = bridge_for(port, tmp_path)
-    procs.append(bridge)
-    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
-    client.connect()
+    _, _, bridge, client = started(tmp_path, procs)
     wait_for_motion(client)
     bridge.signal(signal.SIGINT)
     assert bridge.wait(30) == 130
     assert not any(coils(client)[v] for v in VALVES)
-    client.close()
     assert any("phase DONE: stopped by the operator" in line for line in bridge.lines)
     _, records = read_journal(tmp_path / "journal.jsonl")
     assert "stop" in records[-1]["cmd"]

@@ -1,0 +1,62 @@
+"""The S7 emulator seen by a standard Modbus/TCP client (pymodbus's own), in its own process."""
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from hil import profile
+from integration.procs import start_emulator
+
+P = profile.load()
+IO = P.io
+
+
+@pytest.fixture(scope="module")
+def client():
+    emulator, port = start_emulator()
+    c = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    assert c.connect()
+    yield c
+    c.close()
+    emulator.stop()
+
+
+def test_input_image_at_home(client):
+    bits = client.read_discrete_inputs(0, count=16, device_id=1).bits
+    di = {n: bits[a] for n, a in IO.discrete_inputs.items()}
+    assert di["x_at_min"] and di["y_at_min"] and di["z_up"] and di["air_ok"]
+    assert not di["x_at_max"] and not di["joystick_x_plus"]
+    words = client.read_input_registers(0, count=2, device_id=1).registers
+    for w in words:  # about 0 mm, noise on either side (negative words are undershoot)
+        signed = w - 0x10000 if w & 0x8000 else w
+        assert abs(signed) < 100
+
+
+def test_outputs_follow_the_heartbeat(client):
+    hb = IO.holding_registers["heartbeat"]
+    assert client.write_register(hb, 1, device_id=1).isError() is False
+    client.write_coil(IO.coils["magnet"], True, device_id=1)
+    bits = client.read_coils(0, count=8, device_id=1).bits
+    assert bits[IO.coils["magnet"]]
+    data = client.read_holding_registers(0, count=10, device_id=1).registers
+    assert data[IO.holding_registers["status"]] & 1  # running
+
+
+@pytest.mark.parametrize(("call", "args"), [
+    ("read_coils", (16, 1)), ("read_discrete_inputs", (16, 1)),
+    ("read_input_registers", (2, 1)), ("read_holding_registers", (9, 3)),
+    ("write_register", (0, 5)),  # the status word is read-only
+])
+def test_outside_the_image_is_illegal_data_address(client, call, args):
+    address, value = args
+    kwargs = {"count": value} if call.startswith("read") else {"value": value}
+    reply = getattr(client, call)(address, device_id=1, **kwargs)
+    assert reply.isError() and reply.exception_code == 2
+
+
+def test_mb_server_counters(client):
+    hr = IO.holding_registers
+    before = client.read_holding_registers(0, count=10, device_id=1).registers
+    client.read_input_registers(5, count=1, device_id=1)  # one more exception
+    after = client.read_holding_registers(0, count=10, device_id=1).registers
+    assert after[hr["requests"]] - before[hr["requests"]] == 2
+    assert after[hr["exceptions"]] - before[hr["exceptions"]] == 1
