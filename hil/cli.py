@@ -26,7 +26,8 @@ COMMANDS = {
     "cascade": ("hil.cascade_cmd", "step a cascade of cells through patterns, print CSV"),
     "paper": ("tools.paper", "reproduce the paper's tables and figures"),
     "bench": ("tools.bench", "benchmarks that print measured figures"),
-    "emulate": ("tools.s7_emulator", "run an emulated S7-1500 IO image with the gantry plant"),
+    "emulate": ("tools.emulate", "run an emulated station: S7-1500 IO image or CAN nodes"),
+    "can-hub": ("tools.can_hub", "a socketcand-protocol CAN hub on 127.0.0.1"),
 }
 
 

@@ -57,6 +57,24 @@ class ModbusConfig:
 
 
 @dataclass(frozen=True)
+class CanConfig:
+    """A python-can bus and the frame layouts of the station's nodes."""
+
+    interface: str
+    channel: str
+    host: str
+    port: int
+    bitrate: int
+    dbc: Path
+    options: dict[str, Any]
+    start_hub: bool
+    stale_s: float
+    feedback_stale_s: float
+    transducer_period_s: float
+    valve_timeout_s: float
+
+
+@dataclass(frozen=True)
 class IoMap:
     discrete_inputs: dict[str, int]
     coils: dict[str, int]
@@ -140,6 +158,7 @@ class Profile:
     axes: dict[str, float]
     """Usable length of each axis in mm: the transducer's 27648 (the scaling)."""
     modbus: ModbusConfig
+    can: CanConfig
     io: IoMap
     plant: PlantConfig
     tutor: TutorConfig
@@ -294,14 +313,50 @@ def _axis(r: _Reader, key: str, length_mm: float) -> AxisConfig:
     return axis
 
 
+CAN_INTERFACES = ("socketcand", "socketcan", "virtual", "slcan", "pcan", "kvaser", "vector",
+                  "ixxat", "gs_usb", "neovi", "nican", "udp_multicast")
+
+
+def _can(r: _Reader, path: Path) -> CanConfig:
+    t = r.table("can")
+    dbc = Path(t.string("dbc", "gantry.dbc"))
+    if not dbc.is_absolute():
+        dbc = (path.parent / dbc) if (path.parent / dbc).exists() else PROFILE_DIR / dbc
+    options = t._get("options", {})
+    if not isinstance(options, dict):
+        raise t.fail("options", f"expected a table of python-can bus arguments, got {options!r}")
+    config = CanConfig(
+        interface=t.string("interface", "socketcand", choices=CAN_INTERFACES),
+        channel=t.string("channel", "can0"),
+        host=t.string("host", "127.0.0.1"),
+        port=t.integer("port", 0, low=0, high=65535),
+        bitrate=t.integer("bitrate", 500000, low=10000, high=8000000),
+        dbc=dbc,
+        options=dict(options),
+        start_hub=t.boolean("start_hub", False),
+        stale_s=t.number("stale_ms", 50, low=1) / 1000,
+        feedback_stale_s=t.number("feedback_stale_ms", 100, low=1) / 1000,
+        transducer_period_s=t.number("transducer_period_ms", 10, low=0.5) / 1000,
+        valve_timeout_s=t.number("valve_timeout_ms", 100, low=1) / 1000,
+    )
+    if not config.dbc.is_file():
+        raise t.fail("dbc", f"{config.dbc} is not a file")
+    if config.stale_s <= config.transducer_period_s:
+        raise t.fail("stale_ms", f"{config.stale_s * 1000:g} ms is not longer than the "
+                                 f"transducer period {config.transducer_period_s * 1000:g} ms")
+    t.finish()
+    return config
+
+
 def from_document(path: Path, doc: dict[str, Any]) -> Profile:
     r = _Reader(path, doc)
     station = r.table("station")
     name = station.string("name")
     if not all(c.isalnum() or c in "-_" for c in name):
         raise station.fail("name", f"{name!r} may hold only letters, digits, - and _")
-    device = station.string("device", "modbus", choices=("modbus", "sim"))
-    emulator = station.string("emulator", "s7", choices=("s7",))
+    device = station.string("device", "modbus", choices=("modbus", "can", "sim"))
+    emulator = station.string("emulator", "s7" if device != "can" else "can",
+                              choices=("s7", "can"))
     start_emulator = station.boolean("start_emulator", False)
     station.finish()
 
@@ -333,10 +388,16 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
                                    f"{period_ms:g} ms")
     m.finish()
 
-    io_table = r.table("io")
-    io = IoMap(**{area: io_table.addresses(area, names)
-                  for area, names in REQUIRED_SIGNALS.items()})
-    io_table.finish()
+    if "io" in doc or device != "can":
+        io_table = r.table("io")
+        io = IoMap(**{area: io_table.addresses(area, names)
+                      for area, names in REQUIRED_SIGNALS.items()})
+        io_table.finish()
+    else:  # a CAN station has no Modbus address map; the names are what matter
+        io = IoMap(**{area: {n: a for a, n in enumerate(names)}
+                      for area, names in REQUIRED_SIGNALS.items()})
+
+    can = _can(r, path)
 
     a = r.table("axes")
     lengths = {}
@@ -425,5 +486,5 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
     z.finish()
     r.finish()
     return Profile(path=path, station=name, device=device, emulator=emulator,
-                   start_emulator=start_emulator, cycle=cycle, axes=lengths, modbus=modbus, io=io,
+                   start_emulator=start_emulator, cycle=cycle, axes=lengths, modbus=modbus, can=can, io=io,
                    plant=plant, tutor=tutor, lfd=lfd, telemetry=telemetry, document=doc)

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
+import selectors
 import signal
 import subprocess
 import sys
@@ -26,7 +28,7 @@ from hil.lfd import Phase, Program
 from hil.profile import Profile
 from hil.runtime import Runtime
 
-EMULATOR_START_TIMEOUT_S = 20.0
+CHILD_START_TIMEOUT_S = 20.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,37 +66,35 @@ def overrides(args: argparse.Namespace) -> list[str]:
     return result
 
 
-class Emulator:
-    """The S7 emulator as a child process in its own session (Ctrl-C reaches only the bridge,
-    which then writes the safe outputs before stopping the emulator)."""
+class Child:
+    """A helper process (emulator, CAN hub) in its own session, so that Ctrl-C reaches only the
+    bridge, which then writes the safe outputs before stopping its helpers."""
 
-    def __init__(self, profile: Profile, extra: list[str]) -> None:
-        command = [sys.executable, "-m", "hil.cli", "emulate", "s7", "--port", "0",
-                   "--profile", str(profile.path)]
-        for item in extra:
-            command += ["--set", item]
-        self.process = subprocess.Popen(command, stdout=subprocess.PIPE, text=True,
+    def __init__(self, args: list[str], ready: str, what: str) -> None:
+        self.what = what
+        self.process = subprocess.Popen([sys.executable, "-m", "hil.cli", *args],
+                                        stdout=subprocess.PIPE, text=True,
                                         start_new_session=True)
-        self.port = self._wait_for_port()
+        self.ready = self._wait_for(re.compile(ready))
 
-    def _wait_for_port(self) -> int:
+    def _wait_for(self, ready: re.Pattern[str]) -> re.Match[str]:
         assert self.process.stdout is not None
-        import selectors
-
         selector = selectors.DefaultSelector()
         selector.register(self.process.stdout, selectors.EVENT_READ)
-        deadline = time.monotonic() + EMULATOR_START_TIMEOUT_S
-        while time.monotonic() < deadline:
-            if selector.select(timeout=0.2):
-                line = self.process.stdout.readline()
-                if line.startswith("listening on 127.0.0.1:"):
-                    selector.close()
-                    return int(line.rsplit(":", 1)[1])
-                if not line:
-                    break
+        deadline = time.monotonic() + CHILD_START_TIMEOUT_S
+        try:
+            while time.monotonic() < deadline:
+                if selector.select(timeout=0.2):
+                    line = self.process.stdout.readline()
+                    if m := ready.search(line):
+                        return m
+                    if not line:
+                        break
+        finally:
+            selector.close()
         self.stop()
-        raise UserError("the S7 emulator did not start (no 'listening on' line within "
-                        f"{EMULATOR_START_TIMEOUT_S:g} s)")
+        raise UserError(f"the {self.what} did not start (no {ready.pattern!r} line within "
+                        f"{CHILD_START_TIMEOUT_S:g} s)")
 
     def stop(self) -> None:
         if self.process.poll() is None:
@@ -106,34 +106,60 @@ class Emulator:
                 self.process.wait()
 
 
+def start_device(profile: Profile, args: argparse.Namespace, extra: list[str],
+                 children: list[Child]) -> tuple[Profile, Any, Any, str]:
+    """The profile (helper ports filled in), the device, its clock, and where it is."""
+    if profile.device == "sim":
+        from devices.sim import SimDevice
+
+        device = SimDevice(profile)
+        return profile, device, VirtualClock(device.advance), "in-process plant, virtual time"
+    clock = RealClock(profile.cycle.spin_s)
+    if profile.device == "can":
+        from devices.can_bus import CanDevice
+
+        c = profile.can
+        if c.interface == "socketcand" and c.start_hub:
+            hub = Child(["can-hub", "--port", "0"], r"listening on 127\.0\.0\.1:(\d+)",
+                        "CAN hub")
+            children.append(hub)
+            extra.append(f"can.port={hub.ready.group(1)}")
+            profile = profile_mod.load(args.profile, extra)
+        if profile.start_emulator:
+            command = ["emulate", "can", "--profile", str(profile.path)]
+            for item in extra:
+                command += ["--set", item]
+            children.append(Child(command, r"emulating the gantry's CAN nodes", "CAN emulator"))
+        where = f"CAN {c.interface} {c.channel}" + (
+            f" at {c.host}:{profile.can.port}" if c.interface == "socketcand" else "")
+        return profile, CanDevice(profile.can, profile.axes), clock, where
+    from devices.s7_modbus import S7ModbusDevice
+
+    if profile.start_emulator:
+        command = ["emulate", "s7", "--port", "0", "--profile", str(profile.path)]
+        for item in args.set:
+            command += ["--set", item]
+        emulator = Child(command, r"listening on 127\.0\.0\.1:(\d+)", "S7 emulator")
+        children.append(emulator)
+        extra.append(f"modbus.port={emulator.ready.group(1)}")
+        profile = profile_mod.load(args.profile, extra)
+        where = (f"S7 emulator (pid {emulator.process.pid}) on "
+                 f"{profile.modbus.host}:{profile.modbus.port}")
+    else:
+        where = f"S7 at {profile.modbus.host}:{profile.modbus.port}"
+    return profile, S7ModbusDevice(profile.modbus, profile.io), clock, where
+
+
 def run(args: argparse.Namespace) -> int:
     extra = overrides(args)
     profile = profile_mod.load(args.profile, extra)
     say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    emulator: Emulator | None = None
+    children: list[Child] = []
     telemetry = None
-    device: Any
     try:
-        if profile.device == "sim":
-            from devices.sim import SimDevice
-
-            device = SimDevice(profile)
-            clock: Any = VirtualClock(device.advance)
-            where = "in-process plant, virtual time"
-        else:
-            from devices.s7_modbus import S7ModbusDevice
-
-            if profile.start_emulator:
-                emulator = Emulator(profile, list(args.set))
-                profile = profile_mod.load(args.profile, [*extra, f"modbus.port={emulator.port}"])
-                where = (f"S7 emulator (pid {emulator.process.pid}) on "
-                         f"{profile.modbus.host}:{profile.modbus.port}")
-            else:
-                where = f"S7 at {profile.modbus.host}:{profile.modbus.port}"
-            device = S7ModbusDevice(profile.modbus, profile.io)
-            clock = RealClock(profile.cycle.spin_s)
+        profile, device, clock, where = start_device(profile, args, extra, children)
         device.configure()
         device.activate()
         program = Program(profile)
@@ -178,8 +204,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if telemetry is not None:
             telemetry.close()
-        if emulator is not None:
-            emulator.stop()
+        for child in reversed(children):
+            child.stop()
     if runtime.stop_requested:
         return 130
     completed = program.phase is Phase.DONE and summary["workpiece_mm"] is not None

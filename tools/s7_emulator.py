@@ -158,7 +158,6 @@ async def serve(profile: Profile, port: int, announce: bool = True) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("kind", choices=["s7"], help="what to emulate")
     parser.add_argument("--port", type=int, default=0,
                         help="TCP port on 127.0.0.1 (default 0: the OS chooses)")
     parser.add_argument("--profile", default=str(profile_mod.DEFAULT_PROFILE),

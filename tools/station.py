@@ -25,7 +25,9 @@ READ_ONLY = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiec
 
 
 class Station:
-    def __init__(self, profile: Profile) -> None:
+    def __init__(self, profile: Profile, command_timeout_s: float | None = None) -> None:
+        """``command_timeout_s``: also drop to the safe state when no command arrives for this
+        long (a CAN valve terminal watches its command frames; a PLC keeps its coils)."""
         self.profile = profile
         self.plant = Plant(profile.plant)
         self.tutor = Tutor(self.plant, profile.tutor, profile.plant.seed)
@@ -37,10 +39,17 @@ class Station:
         self.requests = 0
         self.exceptions = 0
         self.connections = 0
+        self.command_timeout_s = command_timeout_s
+        self.command_at = 0.0
+        self.command_timed_out = command_timeout_s is not None
+
+    @property
+    def safe_forced(self) -> bool:
+        return self.watchdog_tripped or self.command_timed_out
 
     def outputs(self) -> Outputs:
         """What the output image holds: the bridge's commands unless the watchdog overrides."""
-        if self.watchdog_tripped:
+        if self.safe_forced:
             return Outputs(magnet=self.commanded.magnet)
         return self.commanded
 
@@ -73,6 +82,8 @@ class Station:
         """Write output bits by name (names not in the output image are ignored)."""
         known = {k: bool(v) for k, v in bits.items() if hasattr(self.commanded, k)}
         self.commanded = replace(self.commanded, **known)
+        self.command_at = self.plant.time_s
+        self.command_timed_out = False
 
     def write_holding(self, values: dict[str, int]) -> None:
         for name, value in values.items():
@@ -95,6 +106,10 @@ class Station:
         if (not self.watchdog_tripped
                 and self.plant.time_s - self.heartbeat_at > self.profile.plant.watchdog_s):
             self.watchdog_tripped = True
+            self.watchdog_trips += 1
+        if (self.command_timeout_s is not None and not self.command_timed_out
+                and self.plant.time_s - self.command_at > self.command_timeout_s):
+            self.command_timed_out = True
             self.watchdog_trips += 1
         self.plant.apply(self.outputs())
         self.tutor.step(self.holding.get("lfd_phase", 0))

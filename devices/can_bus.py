@@ -1,0 +1,264 @@
+"""The station over CAN: transducer, IO and valve-terminal nodes, frames laid out in a DBC file.
+
+Any python-can interface the profile names (socketcan on vcan0 or can0, socketcand, slcan,
+virtual, vendor adapters). Receive filters pass the station's two id ranges (0x180-0x1FF from
+the sensor nodes, 0x280-0x2FF from the valve terminal): in the kernel where the interface has
+filters (socketcan), in python-can otherwise. ``read`` drains what arrived without blocking and
+decodes it with cantools; ``write`` sends the valve command and the heartbeat.
+
+What the driver reports as a device fault (the image comes back with ``ok`` False, so the
+program holds the valves safe; see ``hil.lfd`` for when a fault stops the process):
+- a malformed frame: wrong length, an id in the station's ranges that the DBC does not define,
+  a signal outside its DBC range (the last good values are kept);
+- a silent node: no frame of a message for longer than its staleness limit;
+- the valve terminal reporting that it timed out (its outputs are in the safe state);
+- error frames (bus-off latches until frames flow again) and a bus that fails or disappears
+  (reopened with capped exponential backoff).
+
+The process image keeps its canonical analog format: a transducer position becomes the S7 word
+(27648 = the axis length), a wire break 32767 and a sensor fault an invalid word, so the program
+treats both fieldbuses alike.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import can
+import cantools
+
+from devices.base import Device, DeviceConfigurationError
+from hil.image import InputImage, OutputImage
+from hil.profile import CanConfig
+from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, to_word
+
+STATION_RANGES = ((0x180, 0x780), (0x280, 0x780))
+"""(id, mask) of the frames the bridge listens to: 0x180-0x1FF and 0x280-0x2FF."""
+MAX_FRAMES_PER_CYCLE = 256
+INVALID_WORD = 32512
+CAN_ERR_BUSOFF = 0x40
+CAN_ERR_CRTL = 0x04
+TRANSDUCERS = {"X_TRANSDUCER": "x", "Y_TRANSDUCER": "y"}
+NODE_NAMES = {"X_TRANSDUCER": "x transducer", "Y_TRANSDUCER": "y transducer",
+              "STATION_INPUTS": "IO node", "WORKPIECE": "workpiece sensor",
+              "VALVE_FEEDBACK": "valve terminal"}
+OUTPUT_BITS = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down", "magnet")
+
+
+def bus_filters() -> list[dict[str, Any]]:
+    return [{"can_id": i, "can_mask": m, "extended": False} for i, m in STATION_RANGES]
+
+
+def open_bus(config: CanConfig, filters: list[dict[str, Any]] | None = None) -> can.BusABC:
+    """A python-can bus as the profile describes it (raises can.CanError or OSError)."""
+    kwargs: dict[str, Any] = dict(config.options)
+    if config.interface == "socketcand":
+        kwargs.update(host=config.host, port=config.port, tcp_tune=True)
+    elif config.interface not in ("socketcan", "virtual"):
+        kwargs.setdefault("bitrate", config.bitrate)
+    return can.Bus(interface=config.interface, channel=config.channel, can_filters=filters,
+                   **kwargs)
+
+
+def describe_error_frame(msg: can.Message) -> str:
+    """Name an error frame by the classes in its id (linux/can/error.h)."""
+    classes = {0x01: "TX timeout", 0x02: "lost arbitration", 0x04: "controller problem",
+               0x08: "protocol violation", 0x10: "transceiver status", 0x20: "no ACK",
+               0x40: "bus-off", 0x80: "bus error", 0x100: "controller restarted"}
+    found = [name for bit, name in classes.items() if msg.arbitration_id & bit]
+    return "CAN error frame: " + (", ".join(found) if found else f"id 0x{msg.arbitration_id:X}")
+
+
+class CanDevice(Device):
+    def __init__(self, config: CanConfig, lengths: dict[str, float]) -> None:
+        super().__init__()
+        self.config = config
+        self.lengths = lengths
+        self.bus: can.BusABC | None = None
+        self.fault: str | None = None
+        self.frames = 0
+        self.lost_frames = 0
+        self.malformed = 0
+        self.error_frames = 0
+        self.reopens = 0
+        self.bus_off = False
+        self._retry_at = 0.0
+        self._delay = 0.05
+        self._tx_counter = 0
+
+    def _on_configure(self) -> None:
+        try:
+            self.db = cantools.database.load_file(str(self.config.dbc))
+        except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
+            raise DeviceConfigurationError(f"{self.config.dbc}: {exc}") from None
+        try:
+            self.rx = {self.db.get_message_by_name(n).frame_id: self.db.get_message_by_name(n)
+                       for n in NODE_NAMES}
+            self.command = self.db.get_message_by_name("VALVE_COMMAND")
+            self.heartbeat = self.db.get_message_by_name("BRIDGE_HEARTBEAT")
+        except KeyError as exc:
+            raise DeviceConfigurationError(f"{self.config.dbc}: no message {exc}") from None
+        self.limits = {m.name: (self.config.feedback_stale_s
+                                if m.name in ("VALVE_FEEDBACK", "WORKPIECE")
+                                else self.config.stale_s) for m in self.rx.values()}
+        self.values: dict[str, dict[str, float]] = {}
+        self.counters: dict[str, int] = {}
+
+    def _on_activate(self) -> None:
+        self._open(time.monotonic())
+
+    def _open(self, now: float) -> bool:
+        try:
+            self.bus = open_bus(self.config, bus_filters())
+        except (can.CanError, OSError, ValueError) as exc:
+            self._lost(f"cannot open the {self.config.interface} bus "
+                       f"{self.config.channel}: {exc}", now)
+            return False
+        self.reopens += 1
+        self._delay = 0.05
+        self.seen = dict.fromkeys(self.limits, now)  # each node gets its limit from now
+        return True
+
+    def _lost(self, message: str, now: float) -> None:
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except (can.CanError, OSError):
+                pass
+        self.bus = None
+        self.fault = message
+        self._retry_at = now + self._delay
+        self._delay = min(self._delay * 2, 1.0)
+
+    def _on_deactivate(self) -> None:
+        if self.bus is not None:
+            try:
+                self._send_outputs(dict.fromkeys(OUTPUT_BITS, False), {})
+            except (can.CanError, OSError):
+                pass
+
+    def _on_shutdown(self) -> None:
+        if self.bus is not None:
+            self.bus.shutdown()
+            self.bus = None
+
+    # --- receive --------------------------------------------------------------------------
+
+    def _read(self) -> InputImage:
+        now = time.monotonic()
+        if self.bus is None and (now < self._retry_at or not self._open(now)):
+            return self._image([f"{self.fault} (reopen in "
+                                f"{max(0.0, self._retry_at - now) * 1000:.0f} ms)"])
+        problems: list[str] = []
+        assert self.bus is not None
+        try:
+            for _ in range(MAX_FRAMES_PER_CYCLE):
+                msg = self.bus.recv(timeout=0)
+                if msg is None:
+                    break
+                problem = self._take(msg, now)
+                if problem is not None:
+                    problems.append(problem)
+        except (can.CanError, OSError) as exc:
+            self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
+            return self._image([str(self.fault)])
+        for name, limit in self.limits.items():
+            age = now - self.seen[name]
+            if age > limit:
+                problems.append(f"{NODE_NAMES[name]} silent for {age * 1000:.0f} ms "
+                                f"(limit {limit * 1000:g} ms)")
+        if self.values.get("VALVE_FEEDBACK", {}).get("timed_out"):
+            problems.append("valve terminal timed out: its outputs are in the safe state")
+        if self.bus_off:
+            problems.append("CAN bus-off")
+        self.fault = problems[0] if problems else None
+        return self._image(problems)
+
+    def _take(self, msg: can.Message, now: float) -> str | None:
+        if msg.is_error_frame:
+            self.error_frames += 1
+            if msg.arbitration_id & CAN_ERR_BUSOFF:
+                self.bus_off = True
+            return describe_error_frame(msg)
+        self.bus_off = False
+        m = self.rx.get(msg.arbitration_id)
+        ident = f"frame 0x{msg.arbitration_id:03X}"
+        if m is None or msg.is_extended_id:
+            self.malformed += 1
+            return (f"{ident}: unknown id ({len(msg.data)} bytes "
+                    f"{bytes(msg.data).hex(' ')}) in the station's range")
+        if len(msg.data) != m.length:
+            self.malformed += 1
+            return f"{ident} {m.name}: {len(msg.data)} bytes, expected {m.length}"
+        values = m.decode(bytes(msg.data), decode_choices=False)
+        for signal in m.signals:
+            v = values[signal.name]
+            low, high = signal.minimum, signal.maximum
+            if (low is not None and v < low) or (high is not None and v > high):
+                self.malformed += 1
+                return (f"{ident} {m.name}: {signal.name} {v:g} outside "
+                        f"[{low:g}, {high:g}]")
+        counter = values.get("counter")
+        if counter is not None:
+            last = self.counters.get(m.name)
+            if last is not None:
+                self.lost_frames += (int(counter) - last - 1) % 16
+            self.counters[m.name] = int(counter)
+        self.values[m.name] = values
+        self.seen[m.name] = now
+        self.frames += 1
+        return None
+
+    def _image(self, problems: list[str]) -> InputImage:
+        v = self.values
+        words = {}
+        for name, axis in TRANSDUCERS.items():
+            t = v.get(name)
+            if t is None:
+                words[f"{axis}_position"] = INVALID_WORD
+            elif t["status"] == 2:
+                words[f"{axis}_position"] = S7_OVERFLOW
+            elif t["status"] == 3:
+                words[f"{axis}_position"] = INVALID_WORD
+            else:
+                raw = round(t["position"] / self.lengths[axis] * S7_NOMINAL)
+                words[f"{axis}_position"] = to_word(raw if raw <= S7_OVERSHOOT_MAX
+                                                    else S7_OVERFLOW)
+        inputs = v.get("STATION_INPUTS", {})
+        bits = {name: bool(inputs.get(name, 0)) for name in (
+            "joystick_x_plus", "joystick_x_minus", "joystick_y_plus", "joystick_y_minus",
+            "gripper_button", "x_at_min", "x_at_max", "y_at_min", "y_at_max", "z_up",
+            "z_down", "air_ok")}
+        w = v.get("WORKPIECE", {})
+        fb = v.get("VALVE_FEEDBACK", {})
+        data = {"workpiece_x": to_word(round(w.get("workpiece_x", 0.0) * 10)),
+                "workpiece_y": to_word(round(w.get("workpiece_y", 0.0) * 10)),
+                "workpiece_held": int(w.get("workpiece_held", 0)),
+                "valve_timed_out": int(fb.get("timed_out", 0))}
+        fault = "; ".join(problems[:3]) + (f" (+{len(problems) - 3} more)"
+                                           if len(problems) > 3 else "")
+        return InputImage(bits, words, data, ok=not problems, fault=fault or None)
+
+    # --- send -----------------------------------------------------------------------------
+
+    def _write(self, outputs: OutputImage) -> None:
+        if self.bus is None:
+            return
+        try:
+            self._send_outputs(outputs.bits, outputs.data)
+        except (can.CanError, OSError) as exc:
+            self._lost(f"{self.config.interface} bus {self.config.channel}: send failed: {exc}",
+                       time.monotonic())
+
+    def _send_outputs(self, bits: dict[str, bool], data: dict[str, int]) -> None:
+        assert self.bus is not None
+        self._tx_counter = (self._tx_counter + 1) % 16
+        command = {name: int(bool(bits.get(name, False))) for name in OUTPUT_BITS}
+        command["counter"] = self._tx_counter
+        self.bus.send(can.Message(arbitration_id=self.command.frame_id, is_extended_id=False,
+                                  data=self.command.encode(command)), timeout=0.002)
+        beat = {"heartbeat": data.get("heartbeat", 0) & 0xFFFF,
+                "lfd_phase": data.get("lfd_phase", 0)}
+        self.bus.send(can.Message(arbitration_id=self.heartbeat.frame_id, is_extended_id=False,
+                                  data=self.heartbeat.encode(beat)), timeout=0.002)
