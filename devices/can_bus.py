@@ -46,8 +46,15 @@ NODE_NAMES = {"X_TRANSDUCER": "x transducer", "Y_TRANSDUCER": "y transducer",
 OUTPUT_BITS = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down", "magnet")
 
 
+ERROR_CLASSES_FILTER = {"can_id": 0, "can_mask": 0x1FFFFE00, "extended": True}
+"""Where python-can filters in software (socketcand, virtual) error frames arrive as extended
+frames whose id holds the error classes (0x001-0x1FF); this lets them through. SocketCAN
+delivers error frames past the kernel filters anyway."""
+
+
 def bus_filters() -> list[dict[str, Any]]:
-    return [{"can_id": i, "can_mask": m, "extended": False} for i, m in STATION_RANGES]
+    return [{"can_id": i, "can_mask": m, "extended": False} for i, m in STATION_RANGES] + [
+        ERROR_CLASSES_FILTER]
 
 
 def open_bus(config: CanConfig, filters: list[dict[str, Any]] | None = None) -> can.BusABC:

@@ -10,7 +10,8 @@ Axis model (per axis, a double-acting cylinder on a 5/3 closed-centre valve):
   point where the valve closed, and that anchor creeps after the piston as the pressures
   equalise; so a closing valve overshoots and settles a little past the closing point;
 - end stops at 0 and ``stroke_mm`` stop the piston dead (cushioned);
-- below 2 mm/s with the valve closed, static friction holds the piston.
+- below 2 mm/s with the valve closed, static friction holds the piston unless the trapped air
+  pushes harder than the breakaway force.
 The transducer reads the position with Gaussian noise, in S7 raw units (27648 = ``length_mm``).
 """
 
@@ -26,6 +27,8 @@ from hil.profile import AxisConfig, PlantConfig, TutorConfig
 from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, S7_UNDERFLOW, S7_UNDERSHOOT_MIN
 
 STICTION_MM_S = 2.0
+BREAKAWAY_MM_S2 = 2500.0
+"""Static friction: a standing piston stays put until the air pushes harder than this."""
 EQUALISE_S = 0.15
 SWITCH_MM = 1.0
 
@@ -62,10 +65,11 @@ class Axis:
             w = 2.0 * math.pi * c.spring_hz
             a = -w * w * (self.x - self.anchor) - 2.0 * c.damping * w * self.v
             self.anchor += (self.x - self.anchor) * min(1.0, dt / EQUALISE_S)
-        self.v += a * dt
-        if not drive and abs(self.v) < STICTION_MM_S and abs(a) * dt < STICTION_MM_S:
+        if not drive and abs(self.v) < STICTION_MM_S and abs(a) < BREAKAWAY_MM_S2:
             self.v = 0.0
             self.anchor = self.x
+            return
+        self.v += a * dt
         self.x += self.v * dt
         if self.x <= 0.0:
             self.x, self.v = 0.0, max(self.v, 0.0)

@@ -109,16 +109,20 @@ class Events:
         with self._lock:
             return [m for _, k, m in self.samples if k.endswith("/" + kind)]
 
-    def wait_event(self, pattern: str, timeout: float) -> dict:
+    def wait_event(self, pattern: str, timeout: float, since: int = 0) -> dict:
+        """The first event from number ``since`` on whose text matches ``pattern``."""
         regex = re.compile(pattern)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for m in self.of("event"):
+            for m in self.of("event")[since:]:
                 if regex.search(m["text"]):
                     return m
             time.sleep(0.02)
         raise AssertionError(f"no event matching {pattern!r} within {timeout} s; events: "
                              + "; ".join(m["text"] for m in self.of("event")[-15:]))
+
+    def count(self) -> int:
+        return len(self.of("event"))
 
     def put(self, key: str, text: str) -> None:
         self.session.put(key, text)

@@ -1,0 +1,97 @@
+"""The socketcand-protocol hub with python-can's socketcand client on every side."""
+
+import socket
+import threading
+import time
+
+import can
+import pytest
+
+from integration.procs import Process
+
+
+@pytest.fixture(scope="module")
+def hub():
+    p = Process(["can-hub", "--port", "0"], "hub")
+    port = int(p.wait_for(r"listening on 127\.0\.0\.1:(\d+)", 20).group(1))
+    yield port
+    p.stop()
+
+
+def bus(port, channel="can0"):
+    return can.Bus(interface="socketcand", channel=channel, host="127.0.0.1", port=port)
+
+
+def drain(b, want, timeout=5.0):
+    got = []
+    deadline = time.monotonic() + timeout
+    while len(got) < want and time.monotonic() < deadline:
+        m = b.recv(timeout=0.1)
+        if m is not None:
+            got.append(m)
+    return got
+
+
+def test_frames_reach_every_other_client_on_the_channel(hub):
+    a, b, c = bus(hub), bus(hub), bus(hub, "can1")
+    try:
+        time.sleep(0.1)  # past the hub's handshake grace
+        sent = [bytes([i, i ^ 0xFF, 0, 1, 2, 3, 4, i]) for i in range(200)]
+        for i, data in enumerate(sent):
+            a.send(can.Message(arbitration_id=0x100 + (i % 16), is_extended_id=False,
+                               data=data))
+        got = drain(b, 200)
+        assert [bytes(m.data) for m in got] == sent  # all, in order, intact
+        assert [m.arbitration_id for m in got] == [0x100 + (i % 16) for i in range(200)]
+        assert a.recv(timeout=0.2) is None  # no echo to the sender
+        assert c.recv(timeout=0.2) is None  # another channel is another bus
+        ext = can.Message(arbitration_id=0x18FF50E5, is_extended_id=True, data=b"\x01\x02")
+        b.send(ext)
+        back = drain(a, 1)[0]
+        assert back.is_extended_id and back.arbitration_id == 0x18FF50E5
+    finally:
+        for x in (a, b, c):
+            x.shutdown()
+
+
+def test_handshake_survives_traffic(hub):
+    sender = bus(hub)
+    stop = threading.Event()
+
+    def flood():
+        while not stop.is_set():
+            sender.send(can.Message(arbitration_id=0x181, is_extended_id=False, data=b"\0" * 8))
+            time.sleep(0.0005)
+
+    t = threading.Thread(target=flood)
+    t.start()
+    try:
+        for _ in range(10):  # python-can compares the whole first reply: it must be "< ok >"
+            late = bus(hub)
+            assert drain(late, 1, timeout=2)
+            late.shutdown()
+    finally:
+        stop.set()
+        t.join()
+        sender.shutdown()
+
+
+def test_injected_error_frame_and_garbage(hub):
+    listener = bus(hub)
+    raw = socket.create_connection(("127.0.0.1", hub))
+    try:
+        assert raw.recv(64) == b"< hi >"
+        raw.sendall(b"< open can0 >")
+        assert raw.recv(64) == b"< ok >"
+        raw.sendall(b"< rawmode >")
+        assert raw.recv(64) == b"< ok >"
+        raw.sendall(b"< send XYZ 2 1 2 >< send 123 9 0 0 0 0 0 0 0 0 0 >")  # both rejected
+        raw.sendall(b"< inject-error 20000040 >")
+        m = drain(listener, 1)[0]
+        assert m.is_error_frame and m.arbitration_id & 0x40
+        raw.sendall(b"< send 0F0 2 a b >")
+        m = drain(listener, 1)[0]
+        assert (m.arbitration_id, bytes(m.data)) == (0x0F0, b"\x0a\x0b")
+    finally:
+        raw.close()
+        listener.shutdown()

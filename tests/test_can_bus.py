@@ -1,0 +1,190 @@
+"""The CAN driver on python-can's virtual bus: decoding, filters, every kind of bad frame."""
+
+import itertools
+import time
+
+import can
+import cantools
+import pytest
+
+from devices.can_bus import CanDevice
+from hil import profile
+from hil.s7_analog import S7_NOMINAL, to_signed
+from tools.can_emulator import CanEmulator
+
+_channels = itertools.count()
+
+
+@pytest.fixture
+def setup():
+    channel = f"test{next(_channels)}"
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
+                     ['can.interface="virtual"', f'can.channel="{channel}"'])
+    node = can.Bus(interface="virtual", channel=channel)
+    device = CanDevice(p.can, p.axes)
+    device.configure()
+    device.activate()
+    db = cantools.database.load_file(str(p.can.dbc))
+    yield p, device, node, db
+    device.shutdown()
+    node.shutdown()
+
+
+def send(node, db, name, **values):
+    m = db.get_message_by_name(name)
+    full = {s.name: 0 for s in m.signals}
+    full.update(values)
+    node.send(can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=m.encode(full)))
+
+
+def healthy(node, db, x=350.0, y=250.0, timed_out=0):
+    send(node, db, "X_TRANSDUCER", position=x)
+    send(node, db, "Y_TRANSDUCER", position=y)
+    send(node, db, "STATION_INPUTS", air_ok=1, z_up=1, joystick_x_plus=1)
+    send(node, db, "WORKPIECE", workpiece_x=12.3, workpiece_y=-4.5, workpiece_held=1)
+    send(node, db, "VALVE_FEEDBACK", timed_out=timed_out)
+
+
+def test_frames_become_the_process_image(setup):
+    p, device, node, db = setup
+    healthy(node, db)
+    image = device.read()
+    assert image.ok, image.fault
+    assert image.words["x_position"] == round(350.0 / 700 * S7_NOMINAL)
+    assert image.words["y_position"] == round(250.0 / 500 * S7_NOMINAL)
+    assert image.bits["air_ok"] and image.bits["joystick_x_plus"] and not image.bits["z_down"]
+    assert to_signed(image.data["workpiece_x"]) == 123
+    assert to_signed(image.data["workpiece_y"]) == -45
+
+
+def test_wire_break_and_sensor_fault_words(setup):
+    p, device, node, db = setup
+    healthy(node, db)
+    send(node, db, "X_TRANSDUCER", position=0, status=2)
+    send(node, db, "Y_TRANSDUCER", position=0, status=3)
+    image = device.read()
+    assert image.words["x_position"] == 32767  # the program names it a wire break
+    assert image.words["y_position"] == 32512  # an invalid word
+
+
+@pytest.mark.parametrize(
+    ("frame", "message"),
+    [
+        (can.Message(arbitration_id=0x181, is_extended_id=False, data=b"\x01\x02\x03"),
+         "frame 0x181 X_TRANSDUCER: 3 bytes, expected 8"),
+        (can.Message(arbitration_id=0x185, is_extended_id=False, data=b"\x01"),
+         "frame 0x185: unknown id (1 bytes 01) in the station's range"),
+        (can.Message(arbitration_id=0x181, is_extended_id=False,
+                     data=bytes.fromhex("0000000700000000")),
+         "frame 0x181 X_TRANSDUCER: status 7 outside [0, 3]"),
+        (can.Message(arbitration_id=0x181, is_extended_id=False,
+                     data=bytes.fromhex("a08601 00 00000000".replace(" ", ""))),
+         "frame 0x181 X_TRANSDUCER: position 1000 outside [-50, 800]"),
+    ],
+)
+def test_malformed_frames_are_named_and_keep_the_last_good_values(setup, frame, message):
+    p, device, node, db = setup
+    healthy(node, db)
+    good = device.read()
+    node.send(frame)
+    healthy(node, db)
+    image = device.read()
+    assert not image.ok and message in image.fault
+    assert image.words == good.words
+    assert device.malformed == 1
+    healthy(node, db)
+    assert device.read().ok  # one bad frame is one bad cycle
+
+
+def test_frames_outside_the_station_ranges_are_filtered(setup):
+    p, device, node, db = setup
+    healthy(node, db)
+    node.send(can.Message(arbitration_id=0x300, is_extended_id=False, data=b"\xff"))
+    node.send(can.Message(arbitration_id=0x701, is_extended_id=False, data=b"\x00\x00\x00"))
+    assert device.read().ok
+
+
+def test_a_silent_node_is_named(setup):
+    p, device, node, db = setup
+    healthy(node, db)
+    assert device.read().ok
+    time.sleep(p.can.stale_s + 0.02)
+    send(node, db, "Y_TRANSDUCER", position=1.0)
+    send(node, db, "STATION_INPUTS", air_ok=1)
+    image = device.read()
+    assert not image.ok
+    assert "x transducer silent for" in image.fault and "limit 50 ms" in image.fault
+
+
+def test_valve_terminal_timeout_and_error_frames(setup):
+    p, device, node, db = setup
+    healthy(node, db, timed_out=1)
+    image = device.read()
+    assert "valve terminal timed out" in image.fault
+    healthy(node, db)
+    node.send(can.Message(arbitration_id=0x40, is_error_frame=True, data=b"\0" * 8))
+    image = device.read()
+    assert "CAN error frame: bus-off" in image.fault
+    assert not device.read().ok  # bus-off holds until a frame comes through
+    healthy(node, db)
+    assert device.read().ok
+    assert device.error_frames == 1
+
+
+def test_counters_count_lost_frames(setup):
+    p, device, node, db = setup
+    for counter in (3, 4, 7):  # 5 and 6 went missing
+        send(node, db, "X_TRANSDUCER", position=1.0, counter=counter)
+    device.read()
+    assert device.lost_frames == 2
+
+
+def test_write_sends_command_and_heartbeat(setup):
+    from hil.image import OutputImage
+
+    p, device, node, db = setup
+    device.write(OutputImage({"x_extend": True, "magnet": True}, {"heartbeat": 77,
+                                                                  "lfd_phase": 6}))
+    frames = [node.recv(timeout=1) for _ in range(2)]
+    decoded = {db.get_message_by_frame_id(f.arbitration_id).name:
+               db.decode_message(f.arbitration_id, f.data) for f in frames}
+    assert decoded["VALVE_COMMAND"]["x_extend"] == 1 and decoded["VALVE_COMMAND"]["magnet"] == 1
+    assert decoded["VALVE_COMMAND"]["x_retract"] == 0
+    assert decoded["BRIDGE_HEARTBEAT"] == {"heartbeat": 77, "lfd_phase": 6}
+
+
+def test_unreadable_dbc_is_a_configuration_error(tmp_path):
+    from devices.base import DeviceConfigurationError
+
+    bad = tmp_path / "bad.dbc"
+    bad.write_text("BO_ this is not a dbc")
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
+                     ['can.interface="virtual"', f'can.dbc="{bad}"'])
+    device = CanDevice(p.can, p.axes)
+    with pytest.raises(DeviceConfigurationError, match="bad.dbc"):
+        device.configure()
+
+
+def test_valve_terminal_drops_without_commands():
+    channel = f"vt{next(_channels)}"
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
+                     ['can.interface="virtual"', f'can.channel="{channel}"'])
+    emulator_bus = can.Bus(interface="virtual", channel=channel)
+    bridge = can.Bus(interface="virtual", channel=channel)
+    db = cantools.database.load_file(str(p.can.dbc))
+    emulator = CanEmulator(p, emulator_bus)
+    try:
+        for beat in range(1, 6):  # heartbeat and a command every 10 ms
+            send(bridge, db, "BRIDGE_HEARTBEAT", heartbeat=beat)
+            send(bridge, db, "VALVE_COMMAND", x_extend=1)
+            emulator.run(lambda: False, duration_s=0.01)
+        assert emulator.station.output_bits()["x_extend"]
+        send(bridge, db, "BRIDGE_HEARTBEAT", heartbeat=99)
+        emulator.run(lambda: False, duration_s=p.can.valve_timeout_s + 0.05)  # no command
+        assert not emulator.station.output_bits()["x_extend"]
+        feedback = [f for f in iter(lambda: bridge.recv(timeout=0), None)
+                    if f.arbitration_id == 0x281]
+        assert db.decode_message(0x281, feedback[-1].data)["timed_out"] == 1
+    finally:
+        emulator_bus.shutdown()
+        bridge.shutdown()
