@@ -22,13 +22,14 @@ treats both fieldbuses alike.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from typing import Any
 
 import can
-import cantools
 
 from devices.base import Device, DeviceConfigurationError
+from devices.can_frames import DbcError, decode, load_dbc
 from hil.image import InputImage, OutputImage
 from hil.profile import CanConfig
 from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, to_word
@@ -96,9 +97,9 @@ class CanDevice(Device):
 
     def _on_configure(self) -> None:
         try:
-            self.db = cantools.database.load_file(str(self.config.dbc))
-        except (OSError, cantools.database.UnsupportedDatabaseFormatError) as exc:
-            raise DeviceConfigurationError(f"{self.config.dbc}: {exc}") from None
+            self.db = load_dbc(self.config.dbc)
+        except DbcError as exc:
+            raise DeviceConfigurationError(str(exc)) from None
         try:
             self.rx = {self.db.get_message_by_name(n).frame_id: self.db.get_message_by_name(n)
                        for n in NODE_NAMES}
@@ -129,10 +130,8 @@ class CanDevice(Device):
 
     def _lost(self, message: str, now: float) -> None:
         if self.bus is not None:
-            try:
+            with contextlib.suppress(can.CanError, OSError):
                 self.bus.shutdown()
-            except (can.CanError, OSError):
-                pass
         self.bus = None
         self.fault = message
         self._retry_at = now + self._delay
@@ -140,10 +139,8 @@ class CanDevice(Device):
 
     def _on_deactivate(self) -> None:
         if self.bus is not None:
-            try:
+            with contextlib.suppress(can.CanError, OSError):
                 self._send_outputs(dict.fromkeys(OUTPUT_BITS, False), {})
-            except (can.CanError, OSError):
-                pass
 
     def _on_shutdown(self) -> None:
         if self.bus is not None:
@@ -198,7 +195,7 @@ class CanDevice(Device):
         if len(msg.data) != m.length:
             self.malformed += 1
             return f"{ident} {m.name}: {len(msg.data)} bytes, expected {m.length}"
-        values = m.decode(bytes(msg.data), decode_choices=False)
+        values = decode(m, bytes(msg.data))
         for signal in m.signals:
             v = values[signal.name]
             low, high = signal.minimum, signal.maximum

@@ -324,7 +324,8 @@ def _can(r: _Reader, path: Path) -> CanConfig:
         dbc = (path.parent / dbc) if (path.parent / dbc).exists() else PROFILE_DIR / dbc
     options = t._get("options", {})
     if not isinstance(options, dict):
-        raise t.fail("options", f"expected a table of python-can bus arguments, got {options!r}")
+        raise t.fail("options", f"expected a table of python-can bus arguments, "
+                                f"got {options!r}")
     config = CanConfig(
         interface=t.string("interface", "socketcand", choices=CAN_INTERFACES),
         channel=t.string("channel", "can0"),
@@ -486,5 +487,6 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
     z.finish()
     r.finish()
     return Profile(path=path, station=name, device=device, emulator=emulator,
-                   start_emulator=start_emulator, cycle=cycle, axes=lengths, modbus=modbus, can=can, io=io,
+                   start_emulator=start_emulator, cycle=cycle, axes=lengths, modbus=modbus,
+                   can=can, io=io,
                    plant=plant, tutor=tutor, lfd=lfd, telemetry=telemetry, document=doc)

@@ -46,7 +46,7 @@ def healthy(node, db, x=350.0, y=250.0, timed_out=0):
 
 
 def test_frames_become_the_process_image(setup):
-    p, device, node, db = setup
+    _p, device, node, db = setup
     healthy(node, db)
     image = device.read()
     assert image.ok, image.fault
@@ -58,7 +58,7 @@ def test_frames_become_the_process_image(setup):
 
 
 def test_wire_break_and_sensor_fault_words(setup):
-    p, device, node, db = setup
+    _p, device, node, db = setup
     healthy(node, db)
     send(node, db, "X_TRANSDUCER", position=0, status=2)
     send(node, db, "Y_TRANSDUCER", position=0, status=3)
@@ -83,7 +83,7 @@ def test_wire_break_and_sensor_fault_words(setup):
     ],
 )
 def test_malformed_frames_are_named_and_keep_the_last_good_values(setup, frame, message):
-    p, device, node, db = setup
+    _p, device, node, db = setup
     healthy(node, db)
     good = device.read()
     node.send(frame)
@@ -97,7 +97,7 @@ def test_malformed_frames_are_named_and_keep_the_last_good_values(setup, frame, 
 
 
 def test_frames_outside_the_station_ranges_are_filtered(setup):
-    p, device, node, db = setup
+    _p, device, node, db = setup
     healthy(node, db)
     node.send(can.Message(arbitration_id=0x300, is_extended_id=False, data=b"\xff"))
     node.send(can.Message(arbitration_id=0x701, is_extended_id=False, data=b"\x00\x00\x00"))
@@ -117,7 +117,7 @@ def test_a_silent_node_is_named(setup):
 
 
 def test_valve_terminal_timeout_and_error_frames(setup):
-    p, device, node, db = setup
+    _p, device, node, db = setup
     healthy(node, db, timed_out=1)
     image = device.read()
     assert "valve terminal timed out" in image.fault
@@ -132,7 +132,7 @@ def test_valve_terminal_timeout_and_error_frames(setup):
 
 
 def test_counters_count_lost_frames(setup):
-    p, device, node, db = setup
+    _p, device, node, db = setup
     for counter in (3, 4, 7):  # 5 and 6 went missing
         send(node, db, "X_TRANSDUCER", position=1.0, counter=counter)
     device.read()
@@ -142,7 +142,7 @@ def test_counters_count_lost_frames(setup):
 def test_write_sends_command_and_heartbeat(setup):
     from hil.image import OutputImage
 
-    p, device, node, db = setup
+    _p, device, node, db = setup
     device.write(OutputImage({"x_extend": True, "magnet": True}, {"heartbeat": 77,
                                                                   "lfd_phase": 6}))
     frames = [node.recv(timeout=1) for _ in range(2)]
@@ -161,7 +161,7 @@ def test_unreadable_dbc_is_a_configuration_error(tmp_path):
     p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
                      ['can.interface="virtual"', f'can.dbc="{bad}"'])
     device = CanDevice(p.can, p.axes)
-    with pytest.raises(DeviceConfigurationError, match="bad.dbc"):
+    with pytest.raises(DeviceConfigurationError, match=r"bad\.dbc"):
         device.configure()
 
 

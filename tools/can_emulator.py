@@ -17,9 +17,9 @@ import time
 from typing import Any
 
 import can
-import cantools
 
 from devices.can_bus import open_bus
+from devices.can_frames import decode, load_dbc
 from hil import profile as profile_mod
 from hil.profile import Profile
 from tools.station import Station
@@ -33,7 +33,7 @@ class CanEmulator:
         self.profile = profile
         self.bus = bus
         self.station = Station(profile, command_timeout_s=profile.can.valve_timeout_s)
-        self.db = cantools.database.load_file(str(profile.can.dbc))
+        self.db = load_dbc(profile.can.dbc)
         self.msg = {m.name: m for m in self.db.messages}
         self.by_id = {m.frame_id: m for m in self.db.messages}
         self.silent: set[str] = set()
@@ -53,7 +53,7 @@ class CanEmulator:
         if m is None or frame.is_error_frame or len(frame.data) != m.length:
             self.rejected += 1
             return
-        values = m.decode(bytes(frame.data), decode_choices=False)
+        values = decode(m, bytes(frame.data))
         self.received += 1
         st = self.station
         if m.name == "VALVE_COMMAND":
