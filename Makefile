@@ -1,11 +1,11 @@
 # Two commands do all the set-up on a fresh machine (see README):
 #   make run    the main job
-#   make test   lint, type check and the whole test suite (what .ci/run calls)
+#   make test   lint, type check, the vcan suite in a QEMU guest, the whole test suite
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test setup
+.PHONY: run test setup vcan-vm
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -18,7 +18,17 @@ setup: $(STAMP)
 run: $(STAMP)
 	$(VENV)/bin/hil run
 
+# The vcan suite needs SocketCAN: natively where vcan0 exists, else inside a QEMU guest booted by
+# tools/vcan_vm.py (which installs QEMU and fetches Debian's kernel on first use).
+vcan-vm: $(STAMP)
+	@if [ -e /sys/class/net/vcan0 ]; then \
+		$(PY) -m pytest -p no:cacheprovider -v -rs tests/vcan; \
+	else \
+		$(PY) -m tools.vcan_vm prepare && $(PY) -m tools.vcan_vm run; \
+	fi
+
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
+	$(MAKE) --no-print-directory vcan-vm
 	$(VENV)/bin/pytest
