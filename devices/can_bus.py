@@ -4,7 +4,9 @@ Any python-can interface the profile names (socketcan on vcan0 or can0, socketca
 virtual, vendor adapters). Receive filters pass the station's two id ranges (0x180-0x1FF from
 the sensor nodes, 0x280-0x2FF from the valve terminal): in the kernel where the interface has
 filters (socketcan), in python-can otherwise. ``read`` drains what arrived without blocking and
-decodes it with cantools; ``write`` sends the valve command and the heartbeat.
+checks every frame's length and rolling counter, and decodes with cantools the newest frame of
+each message (a frame superseded within the same cycle never reaches the image, so it is not
+decoded; its range is not checked); ``write`` sends the valve command and the heartbeat.
 
 What the driver reports as a device fault (the image comes back with ``ok`` False, so the
 program holds the valves safe; see ``hil.lfd`` for when a fault stops the process):
@@ -23,6 +25,7 @@ treats both fieldbuses alike.
 from __future__ import annotations
 
 import contextlib
+import logging
 import time
 from typing import Any
 
@@ -33,6 +36,10 @@ from devices.can_frames import DbcError, decode, load_dbc
 from hil.image import InputImage, OutputImage
 from hil.profile import CanConfig
 from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, to_word
+
+# python-can's socketcand client logs a warning each time a TCP read ends inside a message,
+# which is normal on a stream; at that rate the logging costs more than the frames.
+logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
 
 STATION_RANGES = ((0x180, 0x780), (0x280, 0x780))
 """(id, mask) of the frames the bridge listens to: 0x180-0x1FF and 0x280-0x2FF."""
@@ -112,6 +119,18 @@ class CanDevice(Device):
                                 else self.config.stale_s) for m in self.rx.values()}
         self.values: dict[str, dict[str, float]] = {}
         self.counters: dict[str, int] = {}
+        self.by_name = {m.name: m for m in self.rx.values()}
+        self._latest: dict[str, bytearray] = {}
+        self._decoded: dict[str, bytearray] = {}
+        self._changed = True
+        self._last_image: InputImage | None = None
+        self._rx_plan: dict[int, tuple[str, int, tuple[int, int] | None]] = {}
+        for m in self.rx.values():
+            counter = None
+            for signal in m.signals:  # rolling counters: little-endian, unsigned, unscaled
+                if signal.name == "counter" and signal.byte_order == "little_endian":
+                    counter = (signal.start, (1 << signal.length) - 1)
+            self._rx_plan[m.frame_id] = (m.name, m.length, counter)
 
     def _on_activate(self) -> None:
         self._open(time.monotonic())
@@ -167,6 +186,11 @@ class CanDevice(Device):
         except (can.CanError, OSError) as exc:
             self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
             return self._image([str(self.fault)])
+        for name, data in self._latest.items():
+            problem = self._decode(name, data)
+            if problem is not None:
+                problems.append(problem)
+        self._latest.clear()
         for name, limit in self.limits.items():
             age = now - self.seen[name]
             if age > limit:
@@ -180,41 +204,63 @@ class CanDevice(Device):
         return self._image(problems)
 
     def _take(self, msg: can.Message, now: float) -> str | None:
+        """Check one frame and keep it as the newest of its message (the per-frame hot path:
+        no decoding, no formatting unless something is wrong)."""
         if msg.is_error_frame:
             self.error_frames += 1
             if msg.arbitration_id & CAN_ERR_BUSOFF:
                 self.bus_off = True
             return describe_error_frame(msg)
         self.bus_off = False
-        m = self.rx.get(msg.arbitration_id)
-        ident = f"frame 0x{msg.arbitration_id:03X}"
-        if m is None or msg.is_extended_id:
+        rx = None if msg.is_extended_id else self._rx_plan.get(msg.arbitration_id)
+        data = msg.data
+        if rx is None:
             self.malformed += 1
-            return (f"{ident}: unknown id ({len(msg.data)} bytes "
-                    f"{bytes(msg.data).hex(' ')}) in the station's range")
-        if len(msg.data) != m.length:
+            return (f"frame 0x{msg.arbitration_id:03X}: unknown id ({len(data)} bytes "
+                    f"{bytes(data).hex(' ')}) in the station's range")
+        name, length, counter = rx
+        if len(data) != length:
             self.malformed += 1
-            return f"{ident} {m.name}: {len(msg.data)} bytes, expected {m.length}"
-        values = decode(m, bytes(msg.data))
+            return (f"frame 0x{msg.arbitration_id:03X} {name}: {len(data)} bytes, "
+                    f"expected {length}")
+        if counter is not None:
+            start, mask = counter
+            value = int.from_bytes(data, "little") >> start & mask
+            last = self.counters.get(name)
+            if last is not None:
+                self.lost_frames += (value - last - 1) & mask
+            self.counters[name] = value
+        self._latest[name] = data
+        self.seen[name] = now
+        self.frames += 1
+        return None
+
+    def _decode(self, name: str, data: bytearray) -> str | None:
+        """Decode the newest frame of a message and check every signal against its range
+        (a frame equal to the last one decoded is already known good)."""
+        if data == self._decoded.get(name):
+            return None
+        m = self.by_name[name]
+        values = decode(m, bytes(data))
         for signal in m.signals:
             v = values[signal.name]
             low, high = signal.minimum, signal.maximum
             if (low is not None and v < low) or (high is not None and v > high):
                 self.malformed += 1
-                return (f"{ident} {m.name}: {signal.name} {v:g} outside "
+                self._decoded.pop(name, None)
+                return (f"frame 0x{m.frame_id:03X} {m.name}: {signal.name} {v:g} outside "
                         f"[{low:g}, {high:g}]")
-        counter = values.get("counter")
-        if counter is not None:
-            last = self.counters.get(m.name)
-            if last is not None:
-                self.lost_frames += (int(counter) - last - 1) % 16
-            self.counters[m.name] = int(counter)
-        self.values[m.name] = values
-        self.seen[m.name] = now
-        self.frames += 1
+        self.values[name] = values
+        self._decoded[name] = data
+        self._changed = True
         return None
 
     def _image(self, problems: list[str]) -> InputImage:
+        """The process image from the newest values; unchanged values give the same image."""
+        last = self._last_image
+        if not problems and not self._changed and last is not None and last.ok:
+            return last
+        self._changed = False
         v = self.values
         words = {}
         for name, axis in TRANSDUCERS.items():
@@ -242,7 +288,8 @@ class CanDevice(Device):
                 "valve_timed_out": int(fb.get("timed_out", 0))}
         fault = "; ".join(problems[:3]) + (f" (+{len(problems) - 3} more)"
                                            if len(problems) > 3 else "")
-        return InputImage(bits, words, data, ok=not problems, fault=fault or None)
+        self._last_image = InputImage(bits, words, data, ok=not problems, fault=fault or None)
+        return self._last_image
 
     # --- send -----------------------------------------------------------------------------
 

@@ -83,17 +83,29 @@ def test_wire_break_and_sensor_fault_words(setup):
     ],
 )
 def test_malformed_frames_are_named_and_keep_the_last_good_values(setup, frame, message):
-    _p, device, node, db = setup
+    _, device, node, db = setup
     healthy(node, db)
     good = device.read()
-    node.send(frame)
     healthy(node, db)
+    node.send(frame)  # the newest of its id this cycle
     image = device.read()
     assert not image.ok and message in image.fault
     assert image.words == good.words
     assert device.malformed == 1
     healthy(node, db)
     assert device.read().ok  # one bad frame is one bad cycle
+
+
+def test_a_superseded_frame_is_length_checked_but_not_decoded(setup):
+    _, device, node, db = setup
+    healthy(node, db)
+    device.read()
+    node.send(can.Message(arbitration_id=0x181, is_extended_id=False, data=b"\x01"))
+    node.send(can.Message(arbitration_id=0x181, is_extended_id=False,
+                          data=bytes.fromhex("0000000700000000")))  # out of range, superseded
+    healthy(node, db)
+    image = device.read()
+    assert "1 bytes, expected 8" in image.fault and "outside" not in image.fault
 
 
 def test_frames_outside_the_station_ranges_are_filtered(setup):

@@ -126,3 +126,13 @@ def test_bench_cycle_json_has_the_documented_keys():
         assert isinstance(figures[key], float), key
     assert figures["driver_faults"] == 0
     assert set(figures["periods"]) == {"2ms", "10ms"}
+
+
+def test_bench_can_json_has_the_documented_keys():
+    r = hil("bench", "can", "--json", "--quick", timeout=300)
+    assert r.returncode == 0, r.stderr
+    figures = json.loads(r.stdout)
+    assert isinstance(figures["rx_ratio_vs_raw"], float)
+    # both clients of the hub got the same frames
+    assert figures["driver_frames_per_s"] == pytest.approx(figures["raw_frames_per_s"], rel=0.05)
+    assert figures["driver_frames_per_s"] > 500

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHES = {"cells": "tools.bench_cells", "cycle": "tools.bench_cycle"}
+BENCHES = {"cells": "tools.bench_cells", "cycle": "tools.bench_cycle", "can": "tools.bench_can"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -72,8 +72,8 @@ class Hub:
                     buffer = b""
                     self.rejected += 1
                 await writer.drain()
-        except (ConnectionError, asyncio.IncompleteReadError):
-            return
+        except (ConnectionError, asyncio.IncompleteReadError, asyncio.CancelledError):
+            return  # the client left, or the hub is shutting down
         finally:
             self.clients.discard(client)
             writer.close()

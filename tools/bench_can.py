@@ -1,0 +1,146 @@
+"""``hil bench can``: the CAN driver's receive path against python-can's bare socketcand bus.
+
+A hub and a sender process (the station's five frame types, round robin, at a fixed rate) run
+on loopback. The driver (``CanDevice.read``: drain, decode, range checks, staleness, image) and
+a bare python-can socketcand bus (``recv(timeout=0)`` until empty) are both clients of the hub,
+so they receive the same frames; every 10 ms cycle the driver reads, then the bare bus drains,
+and both are timed. Reported: frames per second each received, the per-cycle receive cost
+(median, p99) and the ratio of the medians (target: within 1.3x). ``--json`` prints one object
+with ``rx_ratio_vs_raw``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from typing import Any
+
+import can
+import numpy as np
+
+from devices.can_bus import CanDevice, bus_filters
+from devices.can_frames import load_dbc
+from hil import profile as profile_mod
+
+PERIOD_S = 0.010
+RATE_HZ = 2000
+
+
+def sender(port: int, rate_hz: float, duration_s: float) -> None:
+    """Send the station's frames round robin at ``rate_hz`` (runs in its own process)."""
+    config = profile_mod.load(profile_mod.PROFILE_DIR / "gantry-can-emulated.toml")
+    db = load_dbc(config.can.dbc)
+    names = ["X_TRANSDUCER", "Y_TRANSDUCER", "STATION_INPUTS", "WORKPIECE", "VALVE_FEEDBACK"]
+    frames = []
+    for k in range(16):
+        for name in names:
+            m = db.get_message_by_name(name)
+            values: dict[str, float] = {s.name: 0 for s in m.signals}
+            if "counter" in values:
+                values["counter"] = k
+            if "position" in values:
+                values["position"] = 100.0 + k
+            frames.append(can.Message(arbitration_id=m.frame_id, is_extended_id=False,
+                                      data=m.encode(values)))
+    bus = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=port)
+    start = time.perf_counter()
+    n = 0
+    while time.perf_counter() - start < duration_s:  # bounded by duration_s
+        due = int((time.perf_counter() - start) * rate_hz)
+        while n < due:
+            bus.send(frames[n % len(frames)])
+            n += 1
+        time.sleep(0.0005)
+    bus.shutdown()
+
+
+def measure(quick: bool) -> dict[str, Any]:
+    duration = 3.0 if quick else 10.0
+    hub = subprocess.Popen([sys.executable, "-m", "hil.cli", "can-hub", "--port", "0"],
+                           stdout=subprocess.PIPE, text=True)
+    send = None
+    try:
+        assert hub.stdout is not None
+        port = int(hub.stdout.readline().rsplit(":", 1)[1])
+        config = profile_mod.load(profile_mod.PROFILE_DIR / "gantry-can-emulated.toml",
+                                  [f"can.port={port}", "can.stale_ms=1000",
+                                   "can.feedback_stale_ms=1000"])
+        device = CanDevice(config.can, config.axes)
+        device.configure()
+        device.activate()
+        raw = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=port,
+                      tcp_tune=True, can_filters=bus_filters())  # the driver's filters too
+        time.sleep(0.2)
+        send = subprocess.Popen([sys.executable, "-m", "tools.bench_can", "--send", str(port),
+                                 str(RATE_HZ), str(duration + 1.0)])
+        time.sleep(0.5)
+        driver_t: list[float] = []
+        raw_t: list[float] = []
+        raw_frames = 0
+        frames_before = device.frames
+        start = time.perf_counter()
+        next_cycle = start
+        while time.perf_counter() - start < duration:
+            next_cycle += PERIOD_S
+            # alternate who reads first, so neither always finds the data already complete
+            first_driver = len(driver_t) % 2 == 0
+            if not first_driver:
+                t0 = time.perf_counter()
+                while raw.recv(timeout=0) is not None:
+                    raw_frames += 1
+                raw_t.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            device.read()
+            driver_t.append(time.perf_counter() - t0)
+            if first_driver:
+                t0 = time.perf_counter()
+                while raw.recv(timeout=0) is not None:
+                    raw_frames += 1
+                raw_t.append(time.perf_counter() - t0)
+            time.sleep(max(0.0, next_cycle - time.perf_counter()))
+        elapsed = time.perf_counter() - start
+        driver_frames = device.frames - frames_before
+        raw.shutdown()
+        device.shutdown()
+    finally:
+        if send is not None:
+            send.wait(30)
+        hub.terminate()
+        hub.wait(10)
+    d = np.asarray(driver_t) * 1e6
+    r = np.asarray(raw_t) * 1e6
+    return {
+        "rate_hz": RATE_HZ,
+        "driver_frames_per_s": driver_frames / elapsed,
+        "raw_frames_per_s": raw_frames / elapsed,
+        "driver_rx_p50_us": float(np.percentile(d, 50)),
+        "driver_rx_p99_us": float(np.percentile(d, 99)),
+        "raw_rx_p50_us": float(np.percentile(r, 50)),
+        "raw_rx_p99_us": float(np.percentile(r, 99)),
+        "rx_ratio_vs_raw": float(np.percentile(d, 50) / np.percentile(r, 50)),
+        "frames_per_cycle": driver_frames / len(driver_t),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    r = measure(args.quick)
+    if args.json:
+        print(json.dumps(r, sort_keys=True))
+        return 0
+    print(f"sender: {r['rate_hz']} frames/s through the hub, {r['frames_per_cycle']:.1f} frames "
+          f"per 10 ms cycle")
+    print(f"  driver (CanDevice.read)      {r['driver_frames_per_s']:7.0f} frames/s   receive "
+          f"p50 {r['driver_rx_p50_us']:7.1f} us  p99 {r['driver_rx_p99_us']:7.1f} us")
+    print(f"  bare python-can socketcand   {r['raw_frames_per_s']:7.0f} frames/s   receive "
+          f"p50 {r['raw_rx_p50_us']:7.1f} us  p99 {r['raw_rx_p99_us']:7.1f} us")
+    ok = r["rx_ratio_vs_raw"] <= 1.3
+    print(f"  ratio {r['rx_ratio_vs_raw']:.2f} (target <= 1.3: {'met' if ok else 'MISSED'})")
+    return 0
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 5 and sys.argv[1] == "--send":
+        sender(int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]))
