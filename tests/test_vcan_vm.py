@@ -53,5 +53,5 @@ def test_module_order_puts_dependencies_first(tmp_path):
 
 def test_init_creates_vcan0_and_reports_the_exit_status():
     assert "ip link add dev vcan0 type vcan" in INIT
-    assert "echo $? > /host/tmp/vm/rc" in INIT
+    assert "echo $? > /host/dev/vm/rc" in INIT
     assert "poweroff -f" in INIT

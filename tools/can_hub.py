@@ -20,8 +20,9 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import signal
 import time
+
+from tools import serving
 
 GRACE_S = 0.05
 MAX_LINE = 256
@@ -122,13 +123,9 @@ class Hub:
 async def serve(port: int, announce: bool = True) -> None:
     hub = Hub()
     server = await asyncio.start_server(hub.serve_client, "127.0.0.1", port)
-    bound = server.sockets[0].getsockname()[1]
     if announce:
-        print(f"listening on 127.0.0.1:{bound}", flush=True)
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
+        serving.announce(server.sockets[0].getsockname()[1])
+    stop = serving.stop_on_signals()
     async with server:
         while not stop.is_set():
             with contextlib.suppress(TimeoutError):

@@ -21,7 +21,6 @@ import argparse
 import asyncio
 import contextlib
 import logging
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -34,6 +33,7 @@ from pymodbus.simulator import DataType, SimData, SimDevice
 
 from hil import profile as profile_mod
 from hil.profile import Profile
+from tools import serving
 from tools.station import READ_ONLY, Station
 
 UNIT_ID = 1
@@ -144,13 +144,9 @@ async def serve(profile: Profile, port: int, announce: bool = True) -> None:
                              trace_pdu=emulator.trace_pdu, trace_connect=emulator.trace_connect)
     await server.serve_forever(background=True)
     transport: Any = server.transport
-    bound = transport.sockets[0].getsockname()[1]
     if announce:
-        print(f"listening on 127.0.0.1:{bound}", flush=True)
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, stop.set)
+        serving.announce(transport.sockets[0].getsockname()[1])
+    stop = serving.stop_on_signals()
     try:
         await emulator.run_plant(stop)
     finally:

@@ -144,16 +144,15 @@ mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=262144 hostroot /host
 mount -t proc proc /host/proc
 mount -t sysfs sys /host/sys
 mount -t devtmpfs dev /host/dev
-mkdir -p /host/dev/shm /host/dev/pts
+mkdir -p /host/dev/shm /host/dev/pts /host/dev/vm
 mount -t tmpfs shm /host/dev/shm
-mount -t tmpfs tmp /host/tmp
-mkdir -p /host/tmp/vm
-mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 scratch /host/tmp/vm
+mkdir -p /host/dev/shm/tmp
+mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 scratch /host/dev/vm
 ip link set lo up
 chroot /host /bin/sh -c "ip link add dev vcan0 type vcan && ip link set up vcan0"
 echo "vcan-vm: booted in $(cut -d' ' -f1 /proc/uptime) s, $(nproc) cpus"
-chroot /host /bin/sh -c ". /tmp/vm/env; cd \"\$VM_CWD\" && sh /tmp/vm/command"
-echo $? > /host/tmp/vm/rc
+chroot /host /bin/sh -c ". /dev/vm/env; cd \"\$VM_CWD\" && sh /dev/vm/command"
+echo $? > /host/dev/vm/rc
 sync
 poweroff -f
 """
@@ -198,8 +197,11 @@ def run(command: str, timeout_s: float, cwd: Path = REPO) -> int:
         os.chmod(scratch, 0o777)
         initrd = scratch / "initrd.gz"
         build_initramfs(initrd)
+        # the host's root is read-only in the guest (its /tmp too, which may hold the
+        # repository): writable scratch is a tmpfs at /dev/shm
         env = {"VM_CWD": str(cwd), "PYTHONDONTWRITEBYTECODE": "1", "PYTHONUNBUFFERED": "1",
-               "MPLCONFIGDIR": "/tmp/mpl", "HOME": "/tmp", "HIL_IN_VCAN_VM": "1",
+               "TMPDIR": "/dev/shm/tmp", "MPLCONFIGDIR": "/dev/shm/tmp/mpl",
+               "HOME": "/dev/shm/tmp", "HIL_IN_VCAN_VM": "1",
                "PATH": "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin"}
         (scratch / "env").write_text("".join(f"export {k}={shlex.quote(v)}\n"
                                              for k, v in env.items()))
