@@ -35,6 +35,7 @@ import zenoh
 from hil.profile import TelemetryConfig
 
 IDLE_WAIT_S = 0.1
+LINGER_S = 0.2
 Encoder = Callable[[Any], dict[str, Any]]
 
 
@@ -74,10 +75,14 @@ class Telemetry:
         self.dropped = 0
         self.published = 0
         self._seq: dict[str, int] = {}
+        # state samples may be dropped under congestion (the next one is 20 ms away); events,
+        # stats and the summary are few and must arrive, so their puts wait (on this thread,
+        # never on the cycle's)
         self._publishers = {
             kind: self.session.declare_publisher(
                 f"{self.prefix}/{kind}", encoding=zenoh.Encoding.APPLICATION_JSON,
-                congestion_control=zenoh.CongestionControl.DROP)
+                congestion_control=(zenoh.CongestionControl.DROP if kind == "state"
+                                    else zenoh.CongestionControl.BLOCK))
             for kind in ("state", "stats", "event", "summary")
         }
         profile_bytes = json.dumps(profile_json).encode()
@@ -151,5 +156,5 @@ class Telemetry:
         self._stop = True
         self._wake.set()
         self._thread.join(timeout_s)
-        time.sleep(0.05)  # let the last samples leave before the links close
+        time.sleep(LINGER_S)  # let the last samples leave before the links close
         self.session.close()
