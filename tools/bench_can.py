@@ -5,8 +5,10 @@ on loopback. The driver (``CanDevice.read``: drain, decode, range checks, stalen
 a bare python-can socketcand bus (``recv(timeout=0)`` until empty) are both clients of the hub,
 so they receive the same frames; every 10 ms cycle the driver reads, then the bare bus drains,
 and both are timed. Reported: frames per second each received, the per-cycle receive cost
-(median, p99) and the ratio of the medians (target: within 1.3x). ``--json`` prints one object
-with ``rx_ratio_vs_raw``.
+(median, p99) and the ratio of the medians (target: within 1.3x), at the station's own traffic
+and on a busy bus. For context a third client drains the bare bus and decodes every frame with
+cantools (what any decoding receiver does). ``--json`` prints one object with
+``rx_ratio_vs_raw`` (busy bus) and every figure under ``loads``.
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ from devices.can_frames import load_dbc
 from hil import profile as profile_mod
 
 PERIOD_S = 0.010
-RATE_HZ = 2000
+RATES_HZ = (350, 2000)
+"""The station's own traffic (the emulator's cyclic frames: about 350 a second), and a busy
+bus of 2000 frames a second."""
 
 
 def sender(port: int, rate_hz: float, duration_s: float) -> None:
@@ -58,7 +62,13 @@ def sender(port: int, rate_hz: float, duration_s: float) -> None:
 
 
 def measure(quick: bool) -> dict[str, Any]:
-    duration = 3.0 if quick else 10.0
+    duration = 3.0 if quick else 8.0
+    loads = {str(rate): measure_load(rate, duration) for rate in RATES_HZ}
+    busy = loads[str(RATES_HZ[-1])]
+    return {**busy, "loads": loads}
+
+
+def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
     hub = subprocess.Popen([sys.executable, "-m", "hil.cli", "can-hub", "--port", "0"],
                            stdout=subprocess.PIPE, text=True)
     send = None
@@ -73,12 +83,16 @@ def measure(quick: bool) -> dict[str, Any]:
         device.activate()
         raw = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=port,
                       tcp_tune=True, can_filters=bus_filters())  # the driver's filters too
+        decoding = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=port,
+                           tcp_tune=True, can_filters=bus_filters())
+        db = load_dbc(config.can.dbc)
         time.sleep(0.2)
         send = subprocess.Popen([sys.executable, "-m", "tools.bench_can", "--send", str(port),
-                                 str(RATE_HZ), str(duration + 1.0)])
+                                 str(rate_hz), str(duration + 1.0)])
         time.sleep(0.5)
         driver_t: list[float] = []
         raw_t: list[float] = []
+        decode_t: list[float] = []
         raw_frames = 0
         frames_before = device.frames
         start = time.perf_counter()
@@ -100,10 +114,15 @@ def measure(quick: bool) -> dict[str, Any]:
                 while raw.recv(timeout=0) is not None:
                     raw_frames += 1
                 raw_t.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            for m in iter(lambda: decoding.recv(timeout=0), None):
+                db.decode_message(m.arbitration_id, bytes(m.data), decode_choices=False)
+            decode_t.append(time.perf_counter() - t0)
             time.sleep(max(0.0, next_cycle - time.perf_counter()))
         elapsed = time.perf_counter() - start
         driver_frames = device.frames - frames_before
         raw.shutdown()
+        decoding.shutdown()
         device.shutdown()
     finally:
         if send is not None:
@@ -112,8 +131,9 @@ def measure(quick: bool) -> dict[str, Any]:
         hub.wait(10)
     d = np.asarray(driver_t) * 1e6
     r = np.asarray(raw_t) * 1e6
+    c = np.asarray(decode_t) * 1e6
     return {
-        "rate_hz": RATE_HZ,
+        "rate_hz": rate_hz,
         "driver_frames_per_s": driver_frames / elapsed,
         "raw_frames_per_s": raw_frames / elapsed,
         "driver_rx_p50_us": float(np.percentile(d, 50)),
@@ -121,23 +141,31 @@ def measure(quick: bool) -> dict[str, Any]:
         "raw_rx_p50_us": float(np.percentile(r, 50)),
         "raw_rx_p99_us": float(np.percentile(r, 99)),
         "rx_ratio_vs_raw": float(np.percentile(d, 50) / np.percentile(r, 50)),
+        "raw_decode_rx_p50_us": float(np.percentile(c, 50)),
+        "rx_ratio_vs_raw_decode": float(np.percentile(d, 50) / np.percentile(c, 50)),
         "frames_per_cycle": driver_frames / len(driver_t),
     }
 
 
 def run(args: argparse.Namespace) -> int:
-    r = measure(args.quick)
+    result = measure(args.quick)
     if args.json:
-        print(json.dumps(r, sort_keys=True))
+        print(json.dumps(result, sort_keys=True))
         return 0
-    print(f"sender: {r['rate_hz']} frames/s through the hub, {r['frames_per_cycle']:.1f} frames "
-          f"per 10 ms cycle")
-    print(f"  driver (CanDevice.read)      {r['driver_frames_per_s']:7.0f} frames/s   receive "
-          f"p50 {r['driver_rx_p50_us']:7.1f} us  p99 {r['driver_rx_p99_us']:7.1f} us")
-    print(f"  bare python-can socketcand   {r['raw_frames_per_s']:7.0f} frames/s   receive "
-          f"p50 {r['raw_rx_p50_us']:7.1f} us  p99 {r['raw_rx_p99_us']:7.1f} us")
-    ok = r["rx_ratio_vs_raw"] <= 1.3
-    print(f"  ratio {r['rx_ratio_vs_raw']:.2f} (target <= 1.3: {'met' if ok else 'MISSED'})")
+    for r in result["loads"].values():
+        print(f"sender: {r['rate_hz']:g} frames/s through the hub, {r['frames_per_cycle']:.1f} "
+              f"frames per 10 ms cycle")
+        print(f"  driver (CanDevice.read)      {r['driver_frames_per_s']:7.0f} frames/s   "
+              f"receive p50 {r['driver_rx_p50_us']:7.1f} us  p99 {r['driver_rx_p99_us']:7.1f} us")
+        print(f"  bare python-can socketcand   {r['raw_frames_per_s']:7.0f} frames/s   "
+              f"receive p50 {r['raw_rx_p50_us']:7.1f} us  p99 {r['raw_rx_p99_us']:7.1f} us")
+        print(f"  bare bus + cantools decode of every frame       receive p50 "
+              f"{r['raw_decode_rx_p50_us']:7.1f} us (driver / this: "
+              f"{r['rx_ratio_vs_raw_decode']:.2f})")
+        ok = r["rx_ratio_vs_raw"] <= 1.3
+        print(f"  ratio {r['rx_ratio_vs_raw']:.2f} (target <= 1.3: {'met' if ok else 'MISSED'}); "
+              f"the driver's own work {r['driver_rx_p50_us'] - r['raw_rx_p50_us']:.0f} us "
+              f"per cycle")
     return 0
 
 
