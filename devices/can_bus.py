@@ -4,9 +4,9 @@ Any python-can interface the profile names (socketcan on vcan0 or can0, socketca
 virtual, vendor adapters). Receive filters pass the station's two id ranges (0x180-0x1FF from
 the sensor nodes, 0x280-0x2FF from the valve terminal): in the kernel where the interface has
 filters (socketcan), in python-can otherwise. ``read`` drains what arrived without blocking and
-checks every frame's length and rolling counter, and decodes with cantools the newest frame of
-each message (a frame superseded within the same cycle never reaches the image, so it is not
-decoded; its range is not checked); ``write`` sends the valve command and the heartbeat.
+checks every frame's length and rolling counter and decodes it with cantools (a frame equal to
+the last one of its message is not decoded again); ``write`` sends the valve command and the
+heartbeat.
 
 What the driver reports as a device fault (the image comes back with ``ok`` False, so the
 program holds the valves safe; see ``hil.lfd`` for when a fault stops the process):
@@ -120,7 +120,6 @@ class CanDevice(Device):
         self.values: dict[str, dict[str, float]] = {}
         self.counters: dict[str, int] = {}
         self.by_name = {m.name: m for m in self.rx.values()}
-        self._latest: dict[str, bytearray] = {}
         self._decoded: dict[str, bytearray] = {}
         self._changed = True
         self._last_image: InputImage | None = None
@@ -186,11 +185,6 @@ class CanDevice(Device):
         except (can.CanError, OSError) as exc:
             self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
             return self._image([str(self.fault)])
-        for name, data in self._latest.items():
-            problem = self._decode(name, data)
-            if problem is not None:
-                problems.append(problem)
-        self._latest.clear()
         for name, limit in self.limits.items():
             age = now - self.seen[name]
             if age > limit:
@@ -204,8 +198,8 @@ class CanDevice(Device):
         return self._image(problems)
 
     def _take(self, msg: can.Message, now: float) -> str | None:
-        """Check one frame and keep it as the newest of its message (the per-frame hot path:
-        no decoding, no formatting unless something is wrong)."""
+        """Check one frame and take its values (the per-frame hot path: no formatting unless
+        something is wrong)."""
         if msg.is_error_frame:
             self.error_frames += 1
             if msg.arbitration_id & CAN_ERR_BUSOFF:
@@ -230,14 +224,16 @@ class CanDevice(Device):
             if last is not None:
                 self.lost_frames += (value - last - 1) & mask
             self.counters[name] = value
-        self._latest[name] = data
+        problem = self._decode(name, data)
+        if problem is not None:
+            return problem
         self.seen[name] = now
         self.frames += 1
         return None
 
     def _decode(self, name: str, data: bytearray) -> str | None:
-        """Decode the newest frame of a message and check every signal against its range
-        (a frame equal to the last one decoded is already known good)."""
+        """Decode a frame and check every signal against its range (a frame equal to the last
+        one decoded of its message is already known good)."""
         if data == self._decoded.get(name):
             return None
         m = self.by_name[name]

@@ -96,16 +96,16 @@ def test_malformed_frames_are_named_and_keep_the_last_good_values(setup, frame, 
     assert device.read().ok  # one bad frame is one bad cycle
 
 
-def test_a_superseded_frame_is_length_checked_but_not_decoded(setup):
+def test_every_frame_is_checked_even_when_a_good_one_follows(setup):
     _, device, node, db = setup
     healthy(node, db)
     device.read()
     node.send(can.Message(arbitration_id=0x181, is_extended_id=False, data=b"\x01"))
     node.send(can.Message(arbitration_id=0x181, is_extended_id=False,
-                          data=bytes.fromhex("0000000700000000")))  # out of range, superseded
-    healthy(node, db)
+                          data=bytes.fromhex("0000000700000000")))
+    healthy(node, db)  # good frames after both bad ones, in the same cycle
     image = device.read()
-    assert "1 bytes, expected 8" in image.fault and "outside" not in image.fault
+    assert "1 bytes, expected 8" in image.fault and "status 7 outside" in image.fault
 
 
 def test_frames_outside_the_station_ranges_are_filtered(setup):
