@@ -101,7 +101,7 @@ class S7ModbusDevice(Device):
         self.fault = None
         return True
 
-    def _fail(self, exc: DeviceOperationError | str, now: float) -> None:
+    def _fail(self, exc: DeviceOperationError, now: float) -> None:
         message = str(exc)
         self.failures += 1
         if isinstance(exc, DeviceTimeoutError):

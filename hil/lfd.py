@@ -158,7 +158,11 @@ class Program:
         self.magnet = False
         self.imitation: Imitation | None = None
         self.goal: dict[str, float] = {}
+        """Closed loop: the pattern each axis converges to (fraction of the axis)."""
         self.live: dict[str, Cascade] = {}
+        """Closed loop: each axis's cascade, fed back with the measured position."""
+        self._live_index: dict[str, int] = {}
+        self._target: tuple[float, float] = (0.0, 0.0)
         self.trajectory_states: list[tuple[float, float]] = []
         self.done = False
 
