@@ -22,10 +22,10 @@ def client(t):
 def test_a_full_queue_drops_and_counts_without_waiting():
     t = telemetry(queue=4)
     try:
-        for k in range(100):  # no flush: the publisher thread is not woken, nothing drains
+        for k in range(100):  # no flush: only the publisher's 100 ms idle wake-up could drain
             t.publish("state", {"k": k})
-        assert t.dropped == 96
-        assert t.published == 0
+        assert t.dropped + len(t._queue) + t.published == 100  # every sample accounted for
+        assert t.dropped >= 92  # at most one drain of 4 can have happened meanwhile
     finally:
         t.close()
 
