@@ -183,9 +183,10 @@ class Program:
                 self._set_phase(Phase.HOLD, f"fault cleared ({self.fault}); holding until resume")
             if self.phase is Phase.IDLE:
                 self._next_phase()
-        bits = self._safe_bits()
         if running and self.phase not in (Phase.FAULT, Phase.HOLD, Phase.DONE):
             bits = self._run_phase(inputs)
+        else:
+            bits = self._safe_bits()
         self.magnet = bits["magnet"]
         return OutputImage(bits, {"heartbeat": slot & 0xFFFF, "lfd_phase": int(self.phase)})
 

@@ -106,6 +106,18 @@ class Child:
                 self.process.wait()
 
 
+LISTENING = r"listening on 127\.0\.0\.1:(\d+)"
+"""The line the S7 emulator and the CAN hub print once they accept connections."""
+
+
+def emulator_command(kind: str, profile: Profile, overrides: list[str]) -> list[str]:
+    """``hil emulate KIND`` on the same profile and overrides as the bridge."""
+    command = ["emulate", kind, "--profile", str(profile.path)]
+    for item in overrides:
+        command += ["--set", item]
+    return command
+
+
 def start_device(profile: Profile, args: argparse.Namespace, extra: list[str],
                  children: list[Child]) -> tuple[Profile, Any, Any, str]:
     """The profile (helper ports filled in), the device, its clock, and where it is."""
@@ -120,26 +132,21 @@ def start_device(profile: Profile, args: argparse.Namespace, extra: list[str],
 
         c = profile.can
         if c.interface == "socketcand" and c.start_hub:
-            hub = Child(["can-hub", "--port", "0"], r"listening on 127\.0\.0\.1:(\d+)",
-                        "CAN hub")
+            hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub")
             children.append(hub)
             extra.append(f"can.port={hub.ready.group(1)}")
             profile = profile_mod.load(args.profile, extra)
         if profile.start_emulator:
-            command = ["emulate", "can", "--profile", str(profile.path)]
-            for item in extra:
-                command += ["--set", item]
-            children.append(Child(command, r"emulating the gantry's CAN nodes", "CAN emulator"))
+            children.append(Child(emulator_command("can", profile, extra),
+                                  r"emulating the gantry's CAN nodes", "CAN emulator"))
         where = f"CAN {c.interface} {c.channel}" + (
             f" at {c.host}:{profile.can.port}" if c.interface == "socketcand" else "")
         return profile, CanDevice(profile.can, profile.axes), clock, where
     from devices.s7_modbus import S7ModbusDevice
 
     if profile.start_emulator:
-        command = ["emulate", "s7", "--port", "0", "--profile", str(profile.path)]
-        for item in args.set:
-            command += ["--set", item]
-        emulator = Child(command, r"listening on 127\.0\.0\.1:(\d+)", "S7 emulator")
+        emulator = Child([*emulator_command("s7", profile, extra), "--port", "0"], LISTENING,
+                         "S7 emulator")
         children.append(emulator)
         extra.append(f"modbus.port={emulator.ready.group(1)}")
         profile = profile_mod.load(args.profile, extra)
