@@ -116,6 +116,8 @@ class Imitation:
     n: int = 1
     timer: int = 0
     results: list[StateResult] = field(default_factory=list)
+    still: int = 0
+    """Cycles the final state has been held in the band."""
     final: bool = False
     """Closed loop: the goal itself has been issued as the last state."""
     workpiece_mm: tuple[float, float] | None = None
@@ -456,6 +458,9 @@ class Program:
             bits["magnet"] = True
             self._move(im, inputs, bits)
             return
+        if im.step == "hold":
+            self._hold(im, bits)
+            return
         z_down, magnet, until, following = GRIPPER_STEPS[im.step]
         bits["z_down"], bits["magnet"] = z_down, magnet
         waited = im.timer >= max(1, round(self.cfg.z_time_s / self.period))
@@ -478,23 +483,38 @@ class Program:
     def _begin_move(self, im: Imitation) -> None:
         target = self._next_target(im)
         if target is None:
-            im.step, im.timer = "place", 0
+            im.step, im.timer = "hold", 0  # the last state: hold it, then put down
             return
         if self.cfg.imitation == "closed_loop":
             im.targets.append(target)
         self._target = target
         im.timer = 0
 
-    def _move(self, im: Imitation, inputs: InputImage, bits: dict[str, bool]) -> None:
+    def _position(self, bits: dict[str, bool]) -> bool:
+        """Drive both axes towards the current target; True once both stand in the band."""
         cfg = self.cfg
-        target = self._target
         arrived = True
         for k, a in enumerate(AXES):
             tracker = self.trackers[a]
-            command = self.pulses[a](valve_command(target[k], self._mm(a), tracker.speed,
+            command = self.pulses[a](valve_command(self._target[k], self._mm(a), tracker.speed,
                                                    cfg.band_mm, cfg.stop_time_s))
             self._valves(bits, a, command)
             arrived = arrived and command == 0 and tracker.settled
+        return arrived
+
+    def _hold(self, im: Imitation, bits: dict[str, bool]) -> None:
+        """Keep the final state (a pneumatic axis can creep after it stopped) until it has stood
+        in the band for ``z_time_ms`` in a row, then put the workpiece down."""
+        bits["magnet"] = True
+        im.still = im.still + 1 if self._position(bits) else 0
+        if (im.still * self.period >= self.cfg.z_time_s
+                or im.timer * self.period > self.cfg.move_timeout_s):
+            im.step, im.timer = "place", 0
+
+    def _move(self, im: Imitation, inputs: InputImage, bits: dict[str, bool]) -> None:
+        cfg = self.cfg
+        target = self._target
+        arrived = self._position(bits)
         timed_out = im.timer * self.period > cfg.move_timeout_s
         if arrived or timed_out:
             reached = (self._mm("x"), self._mm("y"))
