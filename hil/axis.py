@@ -65,28 +65,3 @@ def valve_command(target_mm: float, position_mm: float, speed_mm_s: float, band_
     if direction * (error - coast) > band_mm / 2:
         return direction
     return 0
-
-
-@dataclass
-class PulseHold:
-    """A valve command, once started, is held for at least ``min_cycles`` cycles.
-
-    A solenoid valve needs its switching time before the spool moves: a command that flickers
-    on and off every cycle (noise around the edge of the band) never opens the valve, and the
-    axis sits just outside the band until the move times out. Holding each pulse for the
-    valve's switching time plus a cycle makes the smallest move a real one.
-    """
-
-    min_cycles: int
-    command: int = 0
-    held: int = 0
-
-    def __call__(self, wanted: int) -> int:
-        if self.command != 0 and self.held < self.min_cycles:
-            self.held += 1
-            return self.command
-        if wanted != self.command:
-            self.command, self.held = wanted, 1
-        else:
-            self.held += 1
-        return self.command

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.axis import AxisTracker, PulseHold, valve_command
+from hil.axis import AxisTracker, valve_command
 from hil.image import InputImage, OutputImage, Position, scale
 from hil.net import Cascade, Trajectory, classify, trajectories
 from hil.profile import Profile
@@ -136,8 +136,6 @@ class Program:
                          for a in AXES}
         settle = max(1, round(self.cfg.settle_s / self.period))
         self.trackers = {a: AxisTracker(self.period, settle) for a in AXES}
-        pulse = max(1, math.ceil(self.cfg.min_pulse_s / self.period - 1e-9))
-        self.pulses = {a: PulseHold(pulse) for a in AXES}
         self.positions: dict[str, Position | None] = dict.fromkeys(AXES)
         self.plan: deque[Phase] = deque([Phase.HOME, Phase.UNLEARN])
         if self.cfg.demonstration == "teleoperation":
@@ -496,8 +494,8 @@ class Program:
         arrived = True
         for k, a in enumerate(AXES):
             tracker = self.trackers[a]
-            command = self.pulses[a](valve_command(self._target[k], self._mm(a), tracker.speed,
-                                                   cfg.band_mm, cfg.stop_time_s))
+            command = valve_command(self._target[k], self._mm(a), tracker.speed,
+                                    cfg.band_mm, cfg.stop_time_s)
             self._valves(bits, a, command)
             arrived = arrived and command == 0 and tracker.settled
         return arrived

@@ -131,7 +131,6 @@ class LfdConfig:
     imitation: str
     band_mm: float
     stop_time_s: float
-    min_pulse_s: float
     settle_s: float
     move_timeout_s: float
     home_tolerance_mm: float
@@ -463,7 +462,6 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
         imitation=lt.string("imitation", "replay", choices=("replay", "closed_loop")),
         band_mm=lt.number("band_mm", 2.0, low=0, low_open=True),
         stop_time_s=lt.number("stop_time_ms", 60, low=0) / 1000,
-        min_pulse_s=lt.number("min_pulse_ms", 30, low=0) / 1000,
         settle_s=lt.number("settle_ms", 150, low=0) / 1000,
         move_timeout_s=lt.number("move_timeout_ms", 4000, low=1) / 1000,
         home_tolerance_mm=lt.number("home_tolerance_mm", 3, low=0, low_open=True),

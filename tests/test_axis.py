@@ -1,6 +1,6 @@
-"""Positioning helpers: the valve law and the minimum pulse."""
+"""Positioning helpers: the valve law and the standstill tracker."""
 
-from hil.axis import AxisTracker, PulseHold, valve_command
+from hil.axis import AxisTracker, valve_command
 
 
 def test_valve_law_closes_early_by_the_coasting_distance():
@@ -11,12 +11,6 @@ def test_valve_law_closes_early_by_the_coasting_distance():
     # 30 mm short at 650 mm/s: it would coast past: close now
     assert valve_command(100.0, 70.0, 650.0, 4.0, 0.06) == 0
     assert valve_command(0.0, 100.0, 0.0, 4.0, 0.06) == -1
-
-
-def test_a_flickering_command_becomes_whole_pulses():
-    hold = PulseHold(min_cycles=3)
-    wanted = [1, 0, 1, 0, 0, 0, 0, -1, 0, 0, 0]
-    assert [hold(w) for w in wanted] == [1, 1, 1, 0, 0, 0, 0, -1, -1, -1, 0]
 
 
 def test_tracker_speed_and_standstill():

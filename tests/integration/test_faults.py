@@ -94,7 +94,9 @@ def test_emulator_killed_and_restarted(tmp_path, procs):
     # reported in the first or second cycle that started after the kill
     assert first_bad["slot"] - after[0]["slot"] <= 1
     device_events = [m for m in events.of("event") if m["text"].startswith("device fault")]
-    assert device_events[0]["slot"] == first_bad["slot"]
+    # (an earlier transient fault, a timeout during a host stall, may come before it)
+    kill_event = next(m for m in device_events if m["slot"] >= after[0]["slot"])
+    assert kill_event["slot"] == first_bad["slot"]
     # the schedule went on through the outage: a cycle per slot, gaps only where counted
     back = next(r for r in after if r["in"]["ok"])
     outage = [r for r in after if first_bad["slot"] <= r["slot"] < back["slot"]]
