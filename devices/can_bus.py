@@ -31,8 +31,10 @@ from typing import Any
 
 import can
 
-from devices.base import Device, DeviceConfigurationError
 from devices.can_frames import DbcError, decode, load_dbc
+from hil.backoff import Backoff
+from hil.contract import MAGNET, OUTPUT_BITS
+from hil.device import Device, DeviceConfigurationError, DeviceOperationError
 from hil.image import InputImage, OutputImage
 from hil.profile import CanConfig
 from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, to_word
@@ -51,7 +53,6 @@ TRANSDUCERS = {"X_TRANSDUCER": "x", "Y_TRANSDUCER": "y"}
 NODE_NAMES = {"X_TRANSDUCER": "x transducer", "Y_TRANSDUCER": "y transducer",
               "STATION_INPUTS": "IO node", "WORKPIECE": "workpiece sensor",
               "VALVE_FEEDBACK": "valve terminal"}
-OUTPUT_BITS = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down", "magnet")
 
 
 ERROR_CLASSES_FILTER = {"can_id": 0, "can_mask": 0x1FFFFE00, "extended": True}
@@ -98,8 +99,8 @@ class CanDevice(Device):
         self.error_frames = 0
         self.reopens = 0
         self.bus_off = False
-        self._retry_at = 0.0
-        self._delay = 0.05
+        self.values: dict[str, dict[str, float]] = {}
+        self.backoff = Backoff(config.reconnect_delay_s, config.reconnect_delay_max_s)
         self._tx_counter = 0
 
     def _on_configure(self) -> None:
@@ -117,7 +118,6 @@ class CanDevice(Device):
         self.limits = {m.name: (self.config.feedback_stale_s
                                 if m.name in ("VALVE_FEEDBACK", "WORKPIECE")
                                 else self.config.stale_s) for m in self.rx.values()}
-        self.values: dict[str, dict[str, float]] = {}
         self.counters: dict[str, int] = {}
         self.by_name = {m.name: m for m in self.rx.values()}
         self._decoded: dict[str, bytearray] = {}
@@ -142,7 +142,6 @@ class CanDevice(Device):
                        f"{self.config.channel}: {exc}", now)
             return False
         self.reopens += 1
-        self._delay = 0.05
         self.seen = dict.fromkeys(self.limits, now)  # each node gets its limit from now
         return True
 
@@ -152,13 +151,23 @@ class CanDevice(Device):
                 self.bus.shutdown()
         self.bus = None
         self.fault = message
-        self._retry_at = now + self._delay
-        self._delay = min(self._delay * 2, 1.0)
+        self.backoff.failed(now)
 
-    def _on_deactivate(self) -> None:
-        if self.bus is not None:
-            with contextlib.suppress(can.CanError, OSError):
-                self._send_outputs(dict.fromkeys(OUTPUT_BITS, False), {})
+    def _write_safe(self, outputs: OutputImage) -> None:
+        """The safe command; a magnet never commanded keeps what the valve terminal reported
+        (with no report either, nothing is sent: the terminal is in its own safe state)."""
+        bits = dict(outputs.bits)
+        if MAGNET not in bits:
+            driven = self.values.get("VALVE_FEEDBACK", {})
+            if MAGNET not in driven:
+                return
+            bits[MAGNET] = bool(driven[MAGNET])
+        if self.bus is None:
+            raise DeviceOperationError("safe state not sent: the bus is closed")
+        try:
+            self._send_outputs(bits, outputs.data)
+        except (can.CanError, OSError) as exc:
+            raise DeviceOperationError(f"safe state not sent: {exc}") from None
 
     def _on_shutdown(self) -> None:
         if self.bus is not None:
@@ -169,9 +178,9 @@ class CanDevice(Device):
 
     def _read(self) -> InputImage:
         now = time.monotonic()
-        if self.bus is None and (now < self._retry_at or not self._open(now)):
+        if self.bus is None and (not self.backoff.due(now) or not self._open(now)):
             return self._image([f"{self.fault} (reopen in "
-                                f"{max(0.0, self._retry_at - now) * 1000:.0f} ms)"])
+                                f"{self.backoff.wait_s(now) * 1000:.0f} ms)"])
         problems: list[str] = []
         assert self.bus is not None
         try:
@@ -195,6 +204,8 @@ class CanDevice(Device):
         if self.bus_off:
             problems.append("CAN bus-off")
         self.fault = problems[0] if problems else None
+        if not problems:
+            self.backoff.succeeded()
         return self._image(problems)
 
     def _take(self, msg: can.Message, now: float) -> str | None:

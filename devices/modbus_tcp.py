@@ -1,28 +1,39 @@
 """A lean synchronous Modbus/TCP client: one outstanding request, bounded waits, no threads.
 
 Framing (MBAP): transaction id (2), protocol id 0 (2), length (2) = unit + PDU, unit id (1),
-then the PDU. ``FrameReader`` reassembles replies from any split or joined TCP segments and
-rejects malformed headers; the client drops stale replies (a transaction id from a request
-that already timed out) and reads on until its own reply or the deadline.
+then the PDU. For each request the client knows the reply it wants to the byte: its transaction
+id, the unit, the function and the length (or the 3-byte exception reply). It looks for exactly
+that header in what arrives, so split and joined TCP segments, a late reply to an earlier
+request, a reply from another unit, a reply with a wrong length field and plain garbage are
+skipped, named and counted (``rejected``) and the good reply behind them is still decoded. When
+no good reply comes within the timeout, the error says what came instead.
+
+Why not pymodbus's client: ``hil bench cycle`` measures it beside this one and a raw-socket
+client in the same run (here 1.36x the raw client per five-request cycle against 1.18x for this
+one, over the 1.3x budget), and its framer does not resynchronise: after a header with a wrong
+protocol id it waits for more data until the timeout, and it logs every skipped frame.
 """
 
 from __future__ import annotations
 
+import collections
 import select
 import socket
 import struct
 import time
-from dataclasses import dataclass
 
-from devices.base import DeviceOperationError, DeviceTimeoutError
+from hil.device import DeviceOperationError, DeviceTimeoutError
 
 MBAP = struct.Struct(">HHHB")
 MAX_ADU = 260
 EXCEPTION_NAMES = {
     1: "illegal function", 2: "illegal data address", 3: "illegal data value",
     4: "server device failure", 5: "acknowledge", 6: "server device busy",
-    10: "gateway path unavailable", 11: "gateway target device failed to respond",
+    8: "memory parity error", 10: "gateway path unavailable",
+    11: "gateway target device failed to respond",
 }
+BUSY = 6
+KEEP_FOR_SPLIT_HEADER = MBAP.size - 1
 
 
 class ModbusExceptionResponse(DeviceOperationError):
@@ -38,38 +49,6 @@ class MalformedFrame(DeviceOperationError):
 
 class ConnectionLost(DeviceOperationError):
     pass
-
-
-@dataclass(frozen=True)
-class Frame:
-    transaction: int
-    unit: int
-    pdu: bytes
-
-
-class FrameReader:
-    """Reassembles MBAP frames from a byte stream."""
-
-    def __init__(self) -> None:
-        self.buffer = bytearray()
-
-    def feed(self, data: bytes) -> list[Frame]:
-        self.buffer += data
-        frames = []
-        while len(self.buffer) >= MBAP.size:
-            tid, pid, length, unit = MBAP.unpack_from(self.buffer)
-            if pid != 0:
-                raise MalformedFrame(f"protocol id {pid} in reply header "
-                                     f"{bytes(self.buffer[:7]).hex(' ')}")
-            if not 2 <= length <= MAX_ADU - 6:
-                raise MalformedFrame(f"length {length} in reply header "
-                                     f"{bytes(self.buffer[:7]).hex(' ')}")
-            end = 6 + length
-            if len(self.buffer) < end:
-                break
-            frames.append(Frame(tid, unit, bytes(self.buffer[MBAP.size:end])))
-            del self.buffer[:end]
-        return frames
 
 
 def encode_request(transaction: int, unit: int, pdu: bytes) -> bytes:
@@ -93,6 +72,19 @@ def write_registers_request(address: int, values: list[int]) -> bytes:
                        *values)
 
 
+def reply_length(request: bytes) -> int:
+    """The length of the normal reply PDU to ``request`` (function code included)."""
+    function = request[0]
+    count = int.from_bytes(request[3:5], "big")
+    if function in (1, 2):
+        return 2 + (count + 7) // 8
+    if function in (3, 4):
+        return 2 + 2 * count
+    if function in (5, 6, 15, 16):
+        return 5
+    raise ValueError(f"function {function} is not one this client sends")
+
+
 def decode_bits(pdu: bytes, count: int, what: str) -> list[bool]:
     if len(pdu) < 2 or pdu[1] != len(pdu) - 2 or pdu[1] != (count + 7) // 8:
         raise MalformedFrame(f"{what}: reply of {len(pdu)} bytes {pdu[:8].hex(' ')} does not "
@@ -107,20 +99,131 @@ def decode_registers(pdu: bytes, count: int, what: str) -> list[int]:
     return list(struct.unpack_from(f">{count}H", pdu, 2))
 
 
+class ReplyFinder:
+    """Finds the one reply a request waits for in a byte stream, naming what it skips.
+
+    The stream may hold anything before it: bytes of an earlier request's late reply, a reply
+    of the wrong unit or length, garbage. ``rejected`` counts each kind; ``last_problem``
+    describes the most recent one for the error message of a request that got no good reply.
+    """
+
+    def __init__(self) -> None:
+        self.buffer = bytearray()
+        self.rejected: collections.Counter[str] = collections.Counter()
+        self.last_problem: str | None = None
+
+    def clear(self) -> None:
+        self.buffer.clear()
+
+    def find(self, tid: int, unit: int, function: int, length: int) -> bytes | None:
+        """The reply PDU if it is complete in the buffer, else None (feed more)."""
+        normal = MBAP.pack(tid, 0, length + 1, unit)
+        exception = MBAP.pack(tid, 0, 3, unit)
+        buf = self.buffer
+        start = 0
+        while True:
+            hits = [(at, size, ok) for at, size, ok in (
+                (buf.find(normal, start), length, function),
+                (buf.find(exception, start), 2, function | 0x80)) if at >= 0]
+            if not hits:
+                self._discard_settled(tid, unit, length)
+                return None
+            at, size, first = min(hits)
+            end = at + MBAP.size + size
+            if len(buf) < end:
+                self._discard(at, tid, unit, length)
+                return None
+            pdu = bytes(buf[at + MBAP.size:end])
+            if pdu[0] == first and (first not in (1, 2, 3, 4) or pdu[1] == length - 2):
+                self._discard(at, tid, unit, length)
+                del buf[:MBAP.size + size]
+                return pdu
+            start = at + 1  # our header by chance, not our reply: look further
+
+    def _discard(self, end: int, tid: int, unit: int, length: int) -> None:
+        """Drop ``buffer[:end]``, naming and counting what it held."""
+        while end > 0:
+            n = self._frame_at_front(end)
+            if n:
+                t, _, field, u = MBAP.unpack_from(self.buffer)
+                self._reject_frame(t, u, field - 1, tid, unit, length, bytes(self.buffer[:n]))
+            else:
+                n = end
+                self._garbage(bytes(self.buffer[:n]))
+            del self.buffer[:n]
+            end -= n
+
+    def _discard_settled(self, tid: int, unit: int, length: int) -> None:
+        """Drop what can no longer become our reply: whole frames and garbage at the front;
+        keep a frame still arriving and the last bytes, which may start a header."""
+        buf = self.buffer
+        while len(buf) > KEEP_FOR_SPLIT_HEADER:
+            t, pid, field, u = MBAP.unpack_from(buf) if len(buf) >= MBAP.size else (0, 1, 0, 0)
+            if pid == 0 and 2 <= field <= MAX_ADU - 6:
+                if len(buf) < 6 + field:
+                    return  # a frame on its way
+                self._reject_frame(t, u, field - 1, tid, unit, length, bytes(buf[:6 + field]))
+                del buf[:6 + field]
+                continue
+            junk = 1
+            while junk < len(buf) - KEEP_FOR_SPLIT_HEADER and not self._plausible(junk):
+                junk += 1
+            self._garbage(bytes(buf[:junk]))
+            del buf[:junk]
+
+    def _plausible(self, at: int) -> bool:
+        if len(self.buffer) < at + MBAP.size:
+            return True
+        _, pid, field, _ = MBAP.unpack_from(self.buffer, at)
+        return pid == 0 and 2 <= field <= MAX_ADU - 6
+
+    def _frame_at_front(self, limit: int) -> int:
+        """The size of a whole frame at the front of the buffer within ``limit``, or 0."""
+        if limit < MBAP.size or len(self.buffer) < MBAP.size:
+            return 0
+        _, pid, field, _ = MBAP.unpack_from(self.buffer)
+        size = 6 + field
+        return size if pid == 0 and 2 <= field <= MAX_ADU - 6 and size <= limit else 0
+
+    def _garbage(self, data: bytes) -> None:
+        self.rejected["garbage bytes"] += len(data)
+        self.last_problem = f"{len(data)} bytes that are no Modbus/TCP frame: " \
+                            f"{data[:12].hex(' ')}"
+
+    def _reject_frame(self, t: int, u: int, n: int, tid: int, unit: int, length: int,
+                      frame: bytes) -> None:
+        if t != tid:
+            kind, text = "wrong transaction id", f"a reply to transaction {t}, asked {tid}"
+        elif u != unit:
+            kind, text = "wrong unit id", f"a reply from unit {u}, asked unit {unit}"
+        elif n != length:
+            kind, text = "wrong length", f"a reply with length field {n + 1}, expected " \
+                                         f"{length + 1}"
+        else:
+            kind, text = "malformed", f"a malformed reply {frame[:12].hex(' ')}"
+        self.rejected[kind] += 1
+        self.last_problem = text
+
+
 class ModbusTcpClient:
     def __init__(self, host: str, port: int, unit: int, timeout_s: float) -> None:
         self.host, self.port, self.unit, self.timeout_s = host, port, unit, timeout_s
         self.sock: socket.socket | None = None
         self._tid = 0
-        self._reader = FrameReader()
-        self.stale_replies = 0
+        self.replies = ReplyFinder()
+        self.connects = 0
 
     @property
     def connected(self) -> bool:
         return self.sock is not None
 
+    @property
+    def rejected(self) -> collections.Counter[str]:
+        return self.replies.rejected
+
     def connect(self, timeout_s: float | None = None) -> None:
         self.close()
+        self.connects += 1
         sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         sock.settimeout(timeout_s if timeout_s is not None else self.timeout_s)
@@ -134,7 +237,7 @@ class ModbusTcpClient:
                                  f"{exc.strerror or exc}") from None
         sock.setblocking(False)
         self.sock = sock
-        self._reader = FrameReader()
+        self.replies.clear()
 
     def close(self) -> None:
         if self.sock is not None:
@@ -142,53 +245,53 @@ class ModbusTcpClient:
             self.sock = None
 
     def request(self, pdu: bytes, what: str) -> bytes:
-        """Send one request PDU and return the reply PDU; raises DeviceOperationError."""
+        """Send one request PDU and return the reply PDU; raises DeviceOperationError.
+
+        A timeout keeps the connection: a late reply is skipped by its transaction id."""
         sock = self.sock
         if sock is None:
             raise ConnectionLost(f"{what}: not connected")
         self._tid = (self._tid + 1) & 0xFFFF
         tid = self._tid
+        function, length = pdu[0], reply_length(pdu)
         deadline = time.monotonic() + self.timeout_s
+        self.replies.last_problem = None
         try:
-            sock.send(encode_request(tid, self.unit, pdu))
+            frame = encode_request(tid, self.unit, pdu)
+            if sock.send(frame) != len(frame):
+                raise ConnectionLost(f"{what}: the request did not fit the send buffer")
             while True:
-                # a reply already waiting counts even if this process was descheduled
-                # past the deadline: check the socket before declaring a timeout
+                reply = self.replies.find(tid, self.unit, function, length)
+                if reply is not None:
+                    break
+                # a reply already waiting counts even if this process was descheduled past
+                # the deadline: check the socket before declaring a timeout
                 remaining = max(0.0, deadline - time.monotonic())
                 readable, _, _ = select.select([sock], [], [], remaining)
                 if not readable:
                     if time.monotonic() >= deadline:
+                        got = self.replies.last_problem
                         raise DeviceTimeoutError(
-                            f"{what}: no reply within {self.timeout_s * 1000:g} ms")
+                            f"{what}: no reply within {self.timeout_s * 1000:g} ms"
+                            + (f" (got {got})" if got else ""))
                     continue
                 data = sock.recv(4096)
                 if not data:
                     raise ConnectionLost(f"{what}: connection closed by the server")
-                for frame in self._reader.feed(data):
-                    if frame.transaction != tid:
-                        self.stale_replies += 1
-                        continue
-                    return self._check(frame, pdu[0], what)
+                self.replies.buffer += data
+        except (ConnectionResetError, BrokenPipeError) as exc:
+            self.close()
+            raise ConnectionLost(f"{what}: connection closed by the server "
+                                 f"({exc.strerror or exc})") from None
         except OSError as exc:
             self.close()
             raise ConnectionLost(f"{what}: {exc.strerror or exc}") from None
-        except (ModbusExceptionResponse, DeviceTimeoutError):
-            # a proper reply, or a late one that the next request will skip by its
-            # transaction id: the connection stays
+        except ConnectionLost:
+            self.close()
             raise
-        except DeviceOperationError:
-            self.close()  # garbage on the stream: it can no longer be trusted
-            raise
-
-    def _check(self, frame: Frame, function: int, what: str) -> bytes:
-        pdu = frame.pdu
-        if frame.unit != self.unit:
-            raise MalformedFrame(f"{what}: reply from unit {frame.unit}, asked unit {self.unit}")
-        if pdu[0] == function | 0x80:
-            raise ModbusExceptionResponse(function, pdu[1] if len(pdu) > 1 else 0, what)
-        if pdu[0] != function:
-            raise MalformedFrame(f"{what}: reply with function {pdu[0]}, asked {function}")
-        return pdu
+        if reply[0] & 0x80:
+            raise ModbusExceptionResponse(function, reply[1], what)
+        return reply
 
     def read_bits(self, function: int, address: int, count: int) -> list[bool]:
         what = f"FC{function} address {address} count {count}"
@@ -207,4 +310,3 @@ class ModbusTcpClient:
     def write_registers(self, address: int, values: list[int]) -> None:
         self.request(write_registers_request(address, values),
                      f"FC16 address {address} count {len(values)}")
-

@@ -5,49 +5,92 @@ Per cycle, one request per area: ``read`` does FC 2 (input bits), FC 4 (analog w
 first so that a PLC watchdog that tripped is cleared before the valves are commanded. The
 address spans come from the profile's map, contiguous from the lowest to the highest address.
 
-Faults never raise out of ``read``/``write``: the image comes back with ``ok`` False and the
-fault named. A timeout keeps the connection (the late reply is skipped by its transaction id)
-until ``MAX_TIMEOUTS`` in a row; a lost connection or a malformed reply closes it, and a
-reconnect is tried once the backoff delay has passed (doubling from ``reconnect_delay_ms`` up to
-``reconnect_delay_max_ms``), each attempt bounded by the request timeout so the cycle keeps its
-schedule. Whether a fault stops the process is the program's decision (``hil.lfd``).
+What a misbehaving PLC gets (faults never raise out of ``read``/``write``: the image comes back
+with ``ok`` False and the fault named; whether it stops the process is the program's decision):
+
+- no reply: a timeout keeps the connection (a late reply is skipped by its transaction id) until
+  ``MAX_TIMEOUTS`` in a row, then the connection is closed and a new one is tried;
+- a lost connection or an unusable reply: closed, and a new connection is tried once the backoff
+  delay has passed (doubling from ``reconnect_delay_ms`` up to ``reconnect_delay_max_ms``); the
+  delay starts again from the first only after a whole good read, so a server that accepts and
+  then answers garbage, or hangs up after every reply, is not hammered;
+- exception replies: 6 (busy) is asked again while the call's I/O budget lasts; 2 (illegal data
+  address) and 3 (illegal data value) on the first connection are a profile error naming the
+  area and the address (the map does not fit this PLC); every other code, and 2 or 3 later, is
+  a device fault.
+
+Each connection is checked before use: every read area once, and the coil span by FC 1.
 """
 
 from __future__ import annotations
 
-import contextlib
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
-from devices.base import (
+from devices.modbus_tcp import (
+    BUSY,
+    ConnectionLost,
+    ModbusExceptionResponse,
+    ModbusTcpClient,
+)
+from hil.backoff import Backoff
+from hil.contract import BRIDGE_WORDS
+from hil.device import (
     Device,
     DeviceConfigurationError,
     DeviceOperationError,
     DeviceTimeoutError,
 )
-from devices.modbus_tcp import ModbusTcpClient
 from hil.image import InputImage, OutputImage
 from hil.profile import IoMap, ModbusConfig
 
-BRIDGE_WRITES = ("heartbeat", "lfd_phase")
 MAX_TIMEOUTS = 3
+MAP_ERRORS = (2, 3)
+"""Exception codes that mean the address map does not fit the PLC."""
+BUSY_PAUSE_S = 0.0005
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
 class Span:
     """A contiguous address range of one area and the names at each address."""
 
+    area: str
     start: int
     count: int
     names: dict[str, int]
     """Signal name -> offset in the span."""
 
     @classmethod
-    def of(cls, area: dict[str, int], names: tuple[str, ...] | None = None) -> Span:
+    def of(cls, area_name: str, area: dict[str, int],
+           names: tuple[str, ...] | None = None) -> Span:
         chosen = {n: a for n, a in area.items() if names is None or n in names}
         start = min(chosen.values())
-        return cls(start, max(chosen.values()) - start + 1,
+        return cls(area_name, start, max(chosen.values()) - start + 1,
                    {n: a - start for n, a in chosen.items()})
+
+    def runs(self, names: set[str]) -> list[tuple[int, list[str]]]:
+        """Contiguous address runs covering ``names``: (start address, the name at each)."""
+        by_offset = sorted((self.names[n], n) for n in names)
+        runs: list[tuple[int, list[str]]] = []
+        for offset, name in by_offset:
+            if runs and runs[-1][0] + len(runs[-1][1]) == self.start + offset:
+                runs[-1][1].append(name)
+            else:
+                runs.append((self.start + offset, [name]))
+        return runs
+
+
+class MapMismatch(DeviceOperationError):
+    """The PLC refuses an area of the profile's address map (exception 2 or 3)."""
+
+    def __init__(self, span: Span, exc: ModbusExceptionResponse, where: str) -> None:
+        self.code = exc.code
+        super().__init__(f"io.{span.area} (addresses {span.start}..{span.start + span.count - 1}"
+                         f"): the PLC at {where} answers {exc}; the profile's map does not fit "
+                         f"this PLC")
 
 
 class S7ModbusDevice(Device):
@@ -58,76 +101,132 @@ class S7ModbusDevice(Device):
         self.client = ModbusTcpClient(config.host, config.port, config.unit_id,
                                       config.timeout_s)
         self.fault: str | None = None
-        self.reconnects = 0
         self.failures = 0
         self.timeouts_in_a_row = 0
-        self._retry_at = 0.0
-        self._delay = config.reconnect_delay_s
+        self.busy_retries = 0
+        self.backoff = Backoff(config.reconnect_delay_s, config.reconnect_delay_max_s)
         self._last = InputImage({}, {}, {}, ok=False, fault="not read yet")
+        self._budget_end = 0.0
+
+    @property
+    def connects(self) -> int:
+        return self.client.connects
 
     def _on_configure(self) -> None:
         if self.config.port == 0:
             raise DeviceConfigurationError("modbus.port is 0: no server to connect to")
-        self.di = Span.of(self.io.discrete_inputs)
-        self.ir = Span.of(self.io.input_registers)
-        self.hr = Span.of(self.io.holding_registers)
-        self.coils = Span.of(self.io.coils)
-        self.hr_out = Span.of(self.io.holding_registers, BRIDGE_WRITES)
-        if self.hr_out.count != len(BRIDGE_WRITES):
+        self.di = Span.of("discrete_inputs", self.io.discrete_inputs)
+        self.ir = Span.of("input_registers", self.io.input_registers)
+        self.hr = Span.of("holding_registers", self.io.holding_registers)
+        self.coils = Span.of("coils", self.io.coils)
+        self.hr_out = Span.of("holding_registers", self.io.holding_registers, BRIDGE_WORDS)
+        self.reads = ((self.di, 2), (self.ir, 4), (self.hr, 3))
+        if self.hr_out.count != len(BRIDGE_WORDS):
             raise DeviceConfigurationError(
-                f"holding registers {', '.join(BRIDGE_WRITES)} must be adjacent, they are at "
-                f"{[self.io.holding_registers[n] for n in BRIDGE_WRITES]}")
+                f"holding registers {', '.join(BRIDGE_WORDS)} must be adjacent, they are at "
+                f"{[self.io.holding_registers[n] for n in BRIDGE_WORDS]}")
 
     def _on_activate(self) -> None:
-        self._try_connect(time.monotonic())
+        self._connect(self._start_budget(), first=True)
 
     def _on_deactivate(self) -> None:
-        if self.client.connected:
-            with contextlib.suppress(DeviceOperationError):
-                self.client.write_coils(self.coils.start, [False] * self.coils.count)
         self.client.close()
 
     def _on_shutdown(self) -> None:
         self.client.close()
 
-    def _try_connect(self, now: float) -> bool:
+    # --- connection -------------------------------------------------------------------
+
+    def _connect(self, now: float, first: bool = False) -> bool:
+        """Connect and check the map against the PLC; False (fault recorded) if it fails."""
         try:
             self.client.connect()
+            self._probe()
+        except MapMismatch as exc:
+            if first:
+                self.client.close()
+                raise DeviceConfigurationError(str(exc)) from None
+            self._fail(exc, now)
+            return False
         except DeviceOperationError as exc:
             self._fail(exc, now)
             return False
-        self.reconnects += 1
-        self._delay = self.config.reconnect_delay_s
-        self.fault = None
+        self.timeouts_in_a_row = 0
         return True
 
+    def _probe(self) -> None:
+        """One read of every area the cycle uses (coils by FC 1), so a map that does not fit
+        fails here, named, and not in the middle of a cycle."""
+        for span, function in (*self.reads, (self.coils, 1)):
+            try:
+                self._read_span(span, function)
+            except ModbusExceptionResponse as exc:
+                if exc.code in MAP_ERRORS:
+                    raise MapMismatch(span, exc, f"{self.config.host}:{self.config.port}"
+                                      ) from None
+                raise
+
+    def _read_span(self, span: Span, function: int) -> list[bool] | list[int]:
+        if function in (1, 2):
+            return self._read_bits(span, function)
+        return self._read_registers(span, function)
+
+    def _read_bits(self, span: Span, function: int = 2) -> list[bool]:
+        return self._call(self.client.read_bits, function, span.start, span.count)
+
+    def _read_registers(self, span: Span, function: int) -> list[int]:
+        return self._call(self.client.read_registers, function, span.start, span.count)
+
     def _fail(self, exc: DeviceOperationError, now: float) -> None:
-        message = str(exc)
         self.failures += 1
-        if isinstance(exc, DeviceTimeoutError):
+        self.fault = str(exc)
+        if isinstance(exc, DeviceTimeoutError) and self.client.connected:
             self.timeouts_in_a_row += 1
             if self.timeouts_in_a_row < MAX_TIMEOUTS:
-                self.fault = message
-                self._retry_at = now
-                return
+                return  # keep the connection: the next request may be answered
+            self.fault = (f"{exc}; {self.timeouts_in_a_row} timeouts in a row: connection "
+                          f"closed")
+        elif isinstance(exc, ModbusExceptionResponse):
+            return  # a proper reply: the connection is fine
         self.timeouts_in_a_row = 0
-        self.fault = message
-        self._retry_at = now + self._delay
-        self._delay = min(self._delay * 2, self.config.reconnect_delay_max_s)
+        self.client.close()
+        self.backoff.failed(now)
+
+    def _call(self, request: Callable[..., T], *args: Any) -> T:
+        """Run one request, asking again while the PLC answers busy and the budget of this
+        read or write (half the cycle's ``io_budget_ms``) lasts."""
+        deadline = self._budget_end
+        while True:
+            try:
+                return request(*args)
+            except ModbusExceptionResponse as exc:
+                if (exc.code != BUSY
+                        or time.monotonic() + BUSY_PAUSE_S + self.config.timeout_s > deadline):
+                    raise
+                self.busy_retries += 1
+                time.sleep(BUSY_PAUSE_S)
+
+    # --- the cycle --------------------------------------------------------------------
+
+    def _start_budget(self) -> float:
+        now = time.monotonic()
+        self._budget_end = now + self.config.io_budget_s / 2
+        return now
 
     def _read(self) -> InputImage:
-        now = time.monotonic()
-        if not self.client.connected and (now < self._retry_at or not self._try_connect(now)):
+        now = self._start_budget()
+        if not self.client.connected and (not self.backoff.due(now) or not self._connect(now)):
             return self._faulted()
-        c = self.client
         try:
-            bits = c.read_bits(2, self.di.start, self.di.count)
-            words = c.read_registers(4, self.ir.start, self.ir.count)
-            data = c.read_registers(3, self.hr.start, self.hr.count)
+            bits = self._read_bits(self.di)
+            words = self._read_registers(self.ir, 4)
+            data = self._read_registers(self.hr, 3)
         except DeviceOperationError as exc:
             self._fail(exc, now)
             return self._faulted()
         self.timeouts_in_a_row = 0
+        self.backoff.succeeded()
+        self.fault = None
         self._last = InputImage(
             bits={n: bits[o] for n, o in self.di.names.items()},
             words={n: words[o] for n, o in self.ir.names.items()},
@@ -140,21 +239,35 @@ class S7ModbusDevice(Device):
         if self.client.connected:
             fault = str(self.fault)
         else:
-            retry_ms = max(0.0, (self._retry_at - time.monotonic()) * 1000)
-            fault = f"{self.fault} (reconnect in {retry_ms:.0f} ms)"
+            wait_ms = self.backoff.wait_s(time.monotonic()) * 1000
+            fault = f"{self.fault} (reconnect in {wait_ms:.0f} ms)"
         return InputImage(last.bits, last.words, last.data, ok=False, fault=fault)
 
     def _write(self, outputs: OutputImage) -> None:
         if not self.client.connected:
             return
+        self._start_budget()
+        try:
+            self._send(outputs)
+        except DeviceOperationError as exc:
+            self._fail(exc, time.monotonic())
+
+    def _send(self, outputs: OutputImage) -> None:
         data = [0] * self.hr_out.count
         for name, offset in self.hr_out.names.items():
             data[offset] = outputs.data.get(name, 0) & 0xFFFF
-        bits = [False] * self.coils.count
-        for name, offset in self.coils.names.items():
-            bits[offset] = outputs.bits.get(name, False)
-        try:  # heartbeat first: it clears a tripped PLC watchdog before the valves are set
-            self.client.write_registers(self.hr_out.start, data)
-            self.client.write_coils(self.coils.start, bits)
-        except DeviceOperationError as exc:
-            self._fail(exc, time.monotonic())
+        # heartbeat first: it clears a tripped PLC watchdog before the valves are set
+        self._call(self.client.write_registers, self.hr_out.start, data)
+        for start, names in self.coils.runs(set(outputs.bits) & set(self.coils.names)):
+            self._call(self.client.write_coils, start, [bool(outputs.bits[n]) for n in names])
+
+    def _write_safe(self, outputs: OutputImage) -> None:
+        """The safe state, over a fresh connection if the current one is gone (one attempt,
+        bounded by the request timeout); raises if it cannot be written."""
+        self._start_budget()
+        if not self.client.connected:
+            try:
+                self.client.connect()
+            except DeviceOperationError as exc:
+                raise ConnectionLost(f"safe state not written: {exc}") from None
+        self._send(outputs)

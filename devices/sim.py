@@ -7,7 +7,7 @@ take the same named image as the S7 emulator serves over Modbus/TCP.
 
 from __future__ import annotations
 
-from devices.base import Device
+from hil.device import Device
 from hil.image import InputImage, OutputImage
 from hil.profile import Profile
 from tools.station import Station
@@ -33,7 +33,3 @@ class SimDevice(Device):
 
     def _write(self, outputs: OutputImage) -> None:
         self.station.write(outputs)
-
-    def _on_deactivate(self) -> None:
-        self.station.command(dict.fromkeys(
-            ("x_extend", "x_retract", "y_extend", "y_retract", "z_down"), False))

@@ -49,6 +49,8 @@ class Clock(Protocol):
 class RealClock:
     """The monotonic clock; ``wait_until`` sleeps, then spins the last ``spin_s``."""
 
+    real = True
+
     def __init__(self, spin_s: float = 200e-6) -> None:
         self.spin_s = spin_s
         self.timer_slack_lowered = lower_timer_slack()
@@ -67,6 +69,8 @@ class RealClock:
 
 class VirtualClock:
     """Time that only moves when the loop waits; ``on_advance(dt)`` steps the world."""
+
+    real = False
 
     def __init__(self, on_advance: Callable[[float], None] | None = None) -> None:
         self.t = 0.0

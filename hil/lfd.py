@@ -28,6 +28,8 @@ from typing import Any
 import numpy as np
 
 from hil.axis import AxisTracker, valve_command
+from hil.commands import Command, Fault, Resume, Stop, Target
+from hil.contract import safe_bits
 from hil.image import InputImage, OutputImage, Position, scale
 from hil.net import Cascade, Trajectory, classify, trajectories
 from hil.profile import Profile
@@ -149,6 +151,8 @@ class Program:
         self.slot = 0
         self.fault: str | None = None
         self.io_lost_since: int | None = None
+        self.io_fault: str | None = None
+        """The first fault of the current device outage."""
         self.events: list[tuple[int, str]] = []
         self.history: dict[str, list[list[float]]] = {a: [] for a in AXES}
         self.patterns: dict[str, list[float]] = {a: [] for a in AXES}
@@ -170,7 +174,7 @@ class Program:
 
     # --- the cycle ----------------------------------------------------------------------
 
-    def step(self, inputs: InputImage, slot: int, commands: tuple[str, ...] = ()
+    def step(self, inputs: InputImage, slot: int, commands: tuple[Command, ...] = ()
              ) -> OutputImage:
         self.slot = slot
         for command in commands:
@@ -197,12 +201,18 @@ class Program:
         ``io_fault_after_ms`` faults the process."""
         if inputs.ok:
             if self.io_lost_since is not None:
-                lost_ms = (self.slot - self.io_lost_since) * self.period * 1000
-                self._event(f"device back after {lost_ms:.0f} ms")
+                lost_s = (self.slot - self.io_lost_since) * self.period
+                self._event(f"device back after {lost_s * 1000:.0f} ms")
                 self.io_lost_since = None
+                # gone for longer than the limit, even if no cycle saw it that long (the
+                # bridge itself was stopped meanwhile): the motion was not supervised
+                if (lost_s >= self.profile.cycle.io_fault_after_s
+                        and self.phase not in (Phase.FAULT, Phase.HOLD)):
+                    self._enter_fault(f"device: {self.io_fault} ({lost_s * 1000:.0f} ms)")
             return True
         if self.io_lost_since is None:
             self.io_lost_since = self.slot
+            self.io_fault = inputs.fault
             self._event(f"device fault: {inputs.fault}; valves safe")
         lost_s = (self.slot - self.io_lost_since) * self.period
         if lost_s >= self.profile.cycle.io_fault_after_s and self.phase not in (Phase.FAULT,):
@@ -223,9 +233,8 @@ class Program:
             problem = problem or "air pressure low"
         return problem
 
-    def _command(self, command: str) -> None:
-        word, _, arg = command.partition(" ")
-        if word == "resume" and self.phase is Phase.HOLD:
+    def _command(self, command: Command) -> None:
+        if isinstance(command, Resume) and self.phase is Phase.HOLD:
             resumed = self.interrupted or Phase.HOME
             self.plan.appendleft(resumed)
             if resumed is not Phase.HOME:
@@ -233,17 +242,21 @@ class Program:
             self.fault = None
             self._event(f"resume: home, then {resumed.name}")
             self._next_phase()
-        elif word == "stop":
+        elif isinstance(command, Stop):
             self.plan.clear()
             self.plan.append(Phase.DONE)
             self._set_phase(Phase.DONE, "stopped by the operator")
-        elif word == "target":
-            axis, _, value = arg.partition("=")
-            if axis in AXES and value:
-                self.goal[axis] = float(value) / self.lengths[axis]
-                self._event(f"new {axis} target {float(value):g} mm")
-        elif word == "fault":
-            self._enter_fault(arg or "runtime fault")
+        elif isinstance(command, Target):
+            # range-checked at the edge (hil.commands); the clamp keeps the cell equation's
+            # pattern a degree in [0, 1] whatever calls this
+            self.goal[command.axis] = min(1.0, max(0.0, command.mm / self.lengths[command.axis]))
+            self._event(f"new {command.axis} target {command.mm:g} mm")
+        elif isinstance(command, Fault):
+            self._enter_fault(command.reason)
+
+    def fail(self, reason: str) -> None:
+        """FAULT from outside the program (the runtime caught an exception in a cycle)."""
+        self._enter_fault(reason)
 
     def _enter_fault(self, reason: str) -> None:
         if self.phase not in (Phase.FAULT, Phase.HOLD):
@@ -272,8 +285,7 @@ class Program:
         return (self.slot - self.phase_slot) * self.period
 
     def _safe_bits(self) -> dict[str, bool]:
-        return {"x_extend": False, "x_retract": False, "y_extend": False, "y_retract": False,
-                "z_down": False, "magnet": self.magnet}
+        return safe_bits(self.magnet)
 
     @staticmethod
     def _valves(bits: dict[str, bool], axis: str, command: int) -> None:

@@ -54,6 +54,8 @@ class ModbusConfig:
     timeout_s: float
     reconnect_delay_s: float
     reconnect_delay_max_s: float
+    io_budget_s: float
+    """What one cycle's reads and writes may take, retries of a busy PLC included."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,8 @@ class CanConfig:
     feedback_stale_s: float
     transducer_period_s: float
     valve_timeout_s: float
+    reconnect_delay_s: float
+    reconnect_delay_max_s: float
 
 
 @dataclass(frozen=True)
@@ -339,7 +343,12 @@ def _can(r: _Reader, path: Path) -> CanConfig:
         feedback_stale_s=t.number("feedback_stale_ms", 100, low=1) / 1000,
         transducer_period_s=t.number("transducer_period_ms", 10, low=0.5) / 1000,
         valve_timeout_s=t.number("valve_timeout_ms", 100, low=1) / 1000,
+        reconnect_delay_s=t.number("reconnect_delay_ms", 50, low=1) / 1000,
+        reconnect_delay_max_s=t.number("reconnect_delay_max_ms", 1000, low=1) / 1000,
     )
+    if config.reconnect_delay_max_s < config.reconnect_delay_s:
+        raise t.fail("reconnect_delay_max_ms", f"{config.reconnect_delay_max_s * 1000:g} ms is "
+                                               f"shorter than reconnect_delay_ms")
     if not config.dbc.is_file():
         raise t.fail("dbc", f"{config.dbc} is not a file")
     if config.stale_s <= config.transducer_period_s:
@@ -380,13 +389,19 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
         timeout_s=m.number("timeout_ms", 3, low=0.1, high=10000) / 1000,
         reconnect_delay_s=m.number("reconnect_delay_ms", 50, low=1) / 1000,
         reconnect_delay_max_s=m.number("reconnect_delay_max_ms", 1000, low=1) / 1000,
+        io_budget_s=m.number("io_budget_ms", 0.8 * period_ms, low=0.1, high=period_ms,
+                             low_open=True) / 1000,
     )
     # a cycle waits at most for one timed-out read and one timed-out write: the first failing
     # request ends the read, and the write gives up at its first too
-    if 2 * modbus.timeout_s >= cycle.period_s:
+    if 2 * modbus.timeout_s > modbus.io_budget_s:
         raise m.fail("timeout_ms", f"{modbus.timeout_s * 1000:g} ms: twice that (a failed read "
-                                   f"and a failed write) does not fit in the cycle of "
-                                   f"{period_ms:g} ms")
+                                   f"and a failed write) does not fit in the I/O budget of "
+                                   f"{modbus.io_budget_s * 1000:g} ms (modbus.io_budget_ms; the "
+                                   f"cycle is {period_ms:g} ms)")
+    if modbus.reconnect_delay_max_s < modbus.reconnect_delay_s:
+        raise m.fail("reconnect_delay_max_ms", f"{modbus.reconnect_delay_max_s * 1000:g} ms is "
+                                               f"shorter than reconnect_delay_ms")
     m.finish()
 
     if "io" in doc or device != "can":

@@ -2,8 +2,9 @@
 
 With no arguments: the default profile, the S7 emulator started as a child process on a port
 the OS chooses, Modbus/TCP on 127.0.0.1, an embedded Zenoh router on 127.0.0.1, the journal and
-plots under ``out/run``. Exit status 0 when the process completed, 1 when it ended in a fault
-or ran out of time, 2 for bad arguments or a bad profile, 130 after Ctrl-C (valves left safe).
+plots under ``out/run``. Exit status 0 when the process completed, 1 when it ended in a fault,
+crashed or ran out of time, 2 for bad arguments or a bad profile, 130 after Ctrl-C and 143
+after SIGTERM (outputs left safe either way, the magnet as it was).
 """
 
 from __future__ import annotations
@@ -11,24 +12,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
-import selectors
 import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
+from hil import fault_injection
 from hil import profile as profile_mod
+from hil.children import LISTENING, Child
+from hil.commands import Inbox
+from hil.contract import SAFE_STATE
 from hil.cycle import RealClock, VirtualClock
+from hil.device import DeviceConfigurationError
 from hil.errors import UserError
 from hil.journal import Journal
 from hil.lfd import Phase, Program
 from hil.profile import Profile
 from hil.runtime import Runtime
-
-CHILD_START_TIMEOUT_S = 20.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,50 +64,6 @@ def overrides(args: argparse.Namespace) -> list[str]:
     if args.virtual:
         result.append('station.device="sim"')
     return result
-
-
-class Child:
-    """A helper process (emulator, CAN hub) in its own session, so that Ctrl-C reaches only the
-    bridge, which then writes the safe outputs before stopping its helpers."""
-
-    def __init__(self, args: list[str], ready: str, what: str) -> None:
-        self.what = what
-        self.process = subprocess.Popen([sys.executable, "-m", "hil.cli", *args],
-                                        stdout=subprocess.PIPE, text=True,
-                                        start_new_session=True)
-        self.ready = self._wait_for(re.compile(ready))
-
-    def _wait_for(self, ready: re.Pattern[str]) -> re.Match[str]:
-        assert self.process.stdout is not None
-        selector = selectors.DefaultSelector()
-        selector.register(self.process.stdout, selectors.EVENT_READ)
-        deadline = time.monotonic() + CHILD_START_TIMEOUT_S
-        try:
-            while time.monotonic() < deadline:
-                if selector.select(timeout=0.2):
-                    line = self.process.stdout.readline()
-                    if m := ready.search(line):
-                        return m
-                    if not line:
-                        break
-        finally:
-            selector.close()
-        self.stop()
-        raise UserError(f"the {self.what} did not start (no {ready.pattern!r} line within "
-                        f"{CHILD_START_TIMEOUT_S:g} s)")
-
-    def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
-            try:
-                self.process.wait(5)
-            except subprocess.TimeoutExpired:
-                self.process.kill()
-                self.process.wait()
-
-
-LISTENING = r"listening on 127\.0\.0\.1:(\d+)"
-"""The line the S7 emulator and the CAN hub print once they accept connections."""
 
 
 def emulator_command(kind: str, profile: Profile, overrides: list[str]) -> list[str]:
@@ -150,48 +106,110 @@ def start_device(profile: Profile, args: argparse.Namespace, extra: list[str],
         children.append(emulator)
         extra.append(f"modbus.port={emulator.ready.group(1)}")
         profile = profile_mod.load(args.profile, extra)
-        where = (f"S7 emulator (pid {emulator.process.pid}) on "
+        where = (f"S7 emulator (pid {emulator.pid}) on "
                  f"{profile.modbus.host}:{profile.modbus.port}")
     else:
         where = f"S7 at {profile.modbus.host}:{profile.modbus.port}"
     return profile, S7ModbusDevice(profile.modbus, profile.io), clock, where
 
 
+STOP_SIGNALS: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
+"""Signals that stop the run as Ctrl-C does, and the exit status after each."""
+
+
+def prepare_out(out: Path) -> None:
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise UserError(f"--out {out}: not a folder") from None
+    except OSError as exc:
+        raise UserError(f"--out {out}: cannot create it: {exc.strerror or exc}") from None
+
+
+class Stopper:
+    """SIGINT and SIGTERM from the very start of ``hil run``: remembered, then handed to the
+    runtime, so the outputs go safe and the helpers are stopped whenever the signal comes."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self.runtime: Runtime | None = None
+        self._previous = {sig: signal.signal(sig, self._handle) for sig in STOP_SIGNALS}
+
+    def _handle(self, signum: int, _frame: object) -> None:
+        self.signal = signum
+        if self.runtime is not None:
+            self.runtime.request_stop(f"stopped by {signal.Signals(signum).name}")
+
+    def check(self) -> None:
+        """Between start-up steps: end now if a signal came."""
+        if self.signal is not None:
+            raise Stopped(self.signal)
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+class Stopped(Exception):
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+
+
 def run(args: argparse.Namespace) -> int:
+    stopper = Stopper()
+    try:
+        return _run(args, stopper)
+    except Stopped as stopped:
+        name = signal.Signals(stopped.signum).name
+        print(f"hil run: stopped by {name} while starting", file=sys.stderr)
+        return STOP_SIGNALS[stopped.signum]
+    finally:
+        stopper.restore()
+
+
+def _run(args: argparse.Namespace, stopper: Stopper) -> int:
     extra = overrides(args)
+    injection = fault_injection.from_environment()
     profile = profile_mod.load(args.profile, extra)
     say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
     out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     children: list[Child] = []
     telemetry = None
+    device = None
     try:
         profile, device, clock, where = start_device(profile, args, extra, children)
-        device.configure()
-        device.activate()
+        stopper.check()
+        try:
+            device.configure()
+            device.activate()
+        except DeviceConfigurationError as exc:
+            raise UserError(f"{profile.path}: {exc}") from None
         program = Program(profile)
+        inbox = Inbox(profile.axes)
         runtime_ref: dict[str, Runtime] = {}
         if profile.telemetry.enabled:
             from hil.telemetry import Telemetry
 
             telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
                                   lambda: runtime_ref["rt"].status if "rt" in runtime_ref
-                                  else {})
+                                  else {}, inbox)
         journal = Journal(out / "journal.jsonl", profile.path, profile.document)
         runtime = Runtime(program, device, clock, journal=journal, telemetry=telemetry,
-                          progress=say)
+                          inbox=inbox, progress=say, injection=injection)
         runtime_ref["rt"] = runtime
+        stopper.runtime = runtime
+        stopper.check()
         say(f"station {profile.station}: {where}, cycle {profile.cycle.period_s * 1000:g} ms")
         if telemetry is not None:
             endpoints = ", ".join(telemetry.endpoints or profile.telemetry.connect)
             say(f"telemetry: hil/{profile.station}/** ({profile.telemetry.mode} on {endpoints})")
-        previous = signal.signal(signal.SIGINT, lambda *_: runtime.request_stop())
         try:
             stats = runtime.run(args.timeout)
         finally:
-            signal.signal(signal.SIGINT, previous)
             device.shutdown()
-            journal.close()
+            if device.safe_write_error:
+                say(f"safe state at shutdown: {device.safe_write_error}")
         summary = program.summary()
         summary["stats"] = stats
         summary["publish_p50_us"] = runtime.publish_cost.percentile(50) * 1e6
@@ -200,23 +218,49 @@ def run(args: argparse.Namespace) -> int:
                                     "dropped": telemetry.dropped,
                                     "endpoints": telemetry.endpoints}
             telemetry.publish("summary", json.loads(json.dumps(summary)))
+        journal.close({"phase": program.phase.name, "fault": program.fault,
+                       "crashed": runtime.crashed})
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
         print_summary(summary, program, say)
-        if not args.no_plots and program.history["x"]:
+        if not args.no_plots and program.history["x"] and runtime.crashed is None:
             from tools import run_plots
 
             for path in run_plots.draw(out, program, summary):
                 say(f"wrote {path}")
         say(f"journal: {out / 'journal.jsonl'} ({journal.seq} cycles)")
     finally:
+        if device is not None:
+            device.shutdown()
         if telemetry is not None:
             telemetry.close()
         for child in reversed(children):
             child.stop()
-    if runtime.stop_requested:
-        return 130
-    completed = program.phase is Phase.DONE and summary["workpiece_mm"] is not None
-    return 0 if completed else 1
+    return outcome(runtime, program, args.timeout, out)
+
+
+def outcome(runtime: Runtime, program: Program, timeout_s: float, out: Path) -> int:
+    """The exit status, with one line on stderr for every ending but a completed process."""
+    if runtime.crashed is not None:
+        crash = out / "crash.txt"
+        crash.write_text(runtime.crash_traceback or runtime.crashed)
+        print(f"hil run: stopped: {runtime.crashed}; outputs left safe ({SAFE_STATE}); the "
+              f"traceback is in {crash}", file=sys.stderr)
+        return 1
+    if runtime.stop_reason is not None:
+        print(f"hil run: {runtime.stop_reason}; outputs left safe ({SAFE_STATE})",
+              file=sys.stderr)
+        return 143 if "SIGTERM" in runtime.stop_reason else 130
+    summary_done = program.imitation is not None and program.imitation.workpiece_mm is not None
+    if program.phase is Phase.DONE and summary_done:
+        return 0
+    if program.phase is Phase.DONE:
+        print("hil run: stopped by the operator before the imitation finished", file=sys.stderr)
+    elif program.fault is not None:
+        print(f"hil run: ended in {program.phase.name}: {program.fault}", file=sys.stderr)
+    else:
+        print(f"hil run: ran out of time after {timeout_s:g} s in {program.phase.name}",
+              file=sys.stderr)
+    return 1
 
 
 def print_summary(summary: dict[str, Any], program: Program, say: Any) -> None:

@@ -1,24 +1,41 @@
 """The scan loop: read, step the program, write, journal, publish; real or virtual time.
 
-    devices.read() -> program.step(inputs, slot, commands) -> devices.write()
-        -> journal.append() -> telemetry.publish()      (queue only: never blocks)
+    device.read() -> program.step(inputs, slot, commands) -> device.write()
+        -> journal.append() -> telemetry.publish()      (queues only: never blocks)
 
-The device is anything with ``read()`` and ``write(outputs)`` (see ``devices.base``); hil knows
+The device is anything with ``read()`` and ``write(outputs)`` (see ``hil.device``); hil knows
 no driver.
+
+A cycle cannot take the run down. Whatever raises in any stage (a driver, the program, the
+journal, telemetry), the same cycle writes the safe outputs of the station contract, puts the
+program in FAULT with the exception named in an event and in the journal, and the run ends with
+``crashed`` set (``hil run`` then exits 1 with one line). A cycle that hangs is reported by a
+watchdog on its own thread (``StallWatch``) while it hangs; the PLC's heartbeat watchdog drops
+the valves meanwhile. Commands come through a ``hil.commands.Inbox``: rejected ones become
+events, never exceptions.
 """
 
 from __future__ import annotations
 
+import contextlib
+import threading
 import time
+import traceback
 from collections.abc import Callable
 from typing import Any, Protocol
 
+from hil.commands import Batch, Command, Fault, Inbox, Resume, Stop
+from hil.contract import made_safe
 from hil.cycle import Clock, CycleStats, Samples, Schedule, Watchdog, WatchdogConfig
+from hil.fault_injection import Injection
 from hil.image import InputImage, OutputImage
 from hil.journal import Journal
 from hil.lfd import Program
 from hil.net import contradictions
 from hil.telemetry import Telemetry
+
+MAX_REJECTION_EVENTS = 8
+"""Rejected commands named one by one per cycle; more are counted in one event."""
 
 
 class IoDevice(Protocol):
@@ -28,24 +45,24 @@ class IoDevice(Protocol):
 
 
 def safe(outputs: OutputImage) -> OutputImage:
-    """Valves to centre, Z up; the magnet and the data words as they are."""
-    bits = dict(outputs.bits)
-    for name in ("x_extend", "x_retract", "y_extend", "y_retract", "z_down"):
-        bits[name] = False
-    return OutputImage(bits, outputs.data)
+    """The station contract's safe state; the magnet and the data words as they are."""
+    return OutputImage(made_safe(outputs.bits), outputs.data)
 
 
 class Runtime:
     def __init__(self, program: Program, device: IoDevice, clock: Clock, *,
                  journal: Journal | None = None, telemetry: Telemetry | None = None,
-                 progress: Callable[[str], None] | None = None) -> None:
+                 inbox: Inbox | None = None, progress: Callable[[str], None] | None = None,
+                 injection: Injection | None = None) -> None:
         profile = program.profile
         self.program = program
         self.device = device
         self.clock = clock
         self.journal = journal
         self.telemetry = telemetry
+        self.inbox = inbox
         self.progress = progress
+        self.injection = injection
         self.period = profile.cycle.period_s
         self.watchdog = Watchdog(WatchdogConfig(profile.cycle.max_consecutive_overruns,
                                                 profile.cycle.max_cycle_s))
@@ -56,69 +73,171 @@ class Runtime:
         self.stats_every = max(1, round(1.0 / self.period))
         self.publish_cost = Samples()
         """Seconds the cycle spent handing a state sample to telemetry."""
-        self.stop_requested = False
-        self.pending: list[str] = []
+        self.stop_reason: str | None = None
+        self.pending: list[Command] = []
+        """Commands of the runtime itself (a stop, a watchdog fault) for the next cycle."""
         self.last_outputs: OutputImage | None = None
+        self.crashed: str | None = None
+        """Why the run ended inside a cycle: the exception and the stage it came from."""
+        self.crash_traceback: str | None = None
+        self.rejected = 0
+        self.commands_dropped = 0
+        self.stage = "idle"
+        self.cycle_started: float | None = None
+        """``time.monotonic()`` when the current cycle began; None between cycles."""
         self._events_seen = 0
+        self._stop_sent = False
         self.status: dict[str, Any] = {}
 
-    def request_stop(self) -> None:
+    def request_stop(self, reason: str = "stop requested") -> None:
         """Ask the loop to end after writing safe outputs (from a signal handler)."""
-        self.stop_requested = True
+        self.stop_reason = reason
 
-    def run(self, max_seconds: float) -> dict[str, float]:
+    @property
+    def stop_requested(self) -> bool:
+        return self.stop_reason is not None
+
+    def run(self, max_seconds: float, stall_after_s: float | None = None) -> dict[str, float]:
+        """Cycle until the program is done, the time is up or a cycle crashed.
+
+        ``stall_after_s``: report a cycle that has not finished after this long (real time
+        only; default the profile's ``max_cycle_ms``)."""
         clock = self.clock
         self.schedule = Schedule(self.period, clock.now() + self.period)
         limit_slots = int(max_seconds / self.period)
-        program = self.program
-        while not program.done and self.schedule.slot < limit_slots:
-            if self.stop_requested:
-                self.pending.append("stop")
-            self._cycle()
-        if self.last_outputs is not None:
+        watch = None
+        if getattr(clock, "real", False):
+            watch = StallWatch(self, stall_after_s or self.program.profile.cycle.max_cycle_s)
+        try:
+            while (not self.program.done and self.crashed is None
+                   and self.schedule.slot < limit_slots):
+                if self.stop_reason is not None and not self._stop_sent:
+                    self.pending.append(Stop())
+                    self._stop_sent = True
+                self._cycle()
+        finally:
+            if watch is not None:
+                watch.close()
+        if self.last_outputs is not None and self.crashed is None:
             self.device.write(safe(self.last_outputs))
         self._publish_stats()
         return self.stats.report(self.schedule)
+
+    def _stage(self, name: str, slot: int) -> None:
+        self.stage = name
+        if self.injection is not None:
+            self.injection.at(name, slot * self.period, self.program.phase.name)
 
     def _cycle(self) -> None:
         clock, schedule, stats = self.clock, self.schedule, self.stats
         deadline = schedule.deadline()
         clock.wait_until(deadline)
         start = clock.now()
+        self.cycle_started = time.monotonic()
         stats.lateness.add(start - deadline)
-        inputs = self.device.read()
-        t_read = clock.now()
-        commands = tuple(self.pending)
-        self.pending.clear()
-        if self.telemetry is not None:
-            commands += self.telemetry.commands()
-        if "resume" in commands:
-            self.watchdog.rearm()
         slot = schedule.slot
-        outputs = self.program.step(inputs, slot, commands)
-        if self.watchdog.tripped is not None:
-            outputs = safe(outputs)
-        t_write = clock.now()
-        self.device.write(outputs)
-        t_written = clock.now()
-        self.last_outputs = outputs
-        stats.io.add((t_read - start) + (t_written - t_write))
-        if self.journal is not None:
-            self.journal.append(slot, start, inputs, commands, outputs, self.program.snapshot())
-        self._report(slot, inputs, outputs)
+        inputs: InputImage | None = None
+        batch = Batch([], [], 0)
+        try:
+            self._stage("read", slot)
+            inputs = self.device.read()
+            t_read = clock.now()
+            batch = self._take_commands(slot)
+            if any(isinstance(c, Resume) for c in batch.commands):
+                self.watchdog.rearm()
+            self._stage("step", slot)
+            outputs = self.program.step(inputs, slot, tuple(batch.commands))
+            if self.watchdog.tripped is not None:
+                outputs = safe(outputs)
+            self._stage("write", slot)
+            t_write = clock.now()
+            self.device.write(outputs)
+            t_written = clock.now()
+            self.last_outputs = outputs
+            stats.io.add((t_read - start) + (t_written - t_write))
+            self._stage("journal", slot)
+            if self.journal is not None:
+                record = {"slot": slot, "t": start, "in": inputs.to_json(),
+                          "cmd": [c.text for c in batch.commands], "out": outputs.to_json(),
+                          "state": self.program.snapshot()}
+                if batch.rejected:
+                    record["rejected"] = [r.why for r in batch.rejected]
+                self.journal.append(record)
+            self._stage("publish", slot)
+            self._report(slot, inputs, outputs)
+        except Exception as exc:
+            self._crash(slot, start, exc, inputs, batch)
+        finally:
+            self.stage = "idle"
+            self.cycle_started = None
         if self.telemetry is not None:
             self.telemetry.flush()
+        if self.journal is not None:
+            self.journal.flush()
         end = clock.now()
         stats.work.add(end - start)
         stats.cycles += 1
         schedule.finish(end)
         reason = self.watchdog.check(schedule, end - start)
         if reason is not None:
-            self.pending.append(f"fault {reason}")
+            self.pending.append(Fault(reason))
 
-    def _report(self, slot: int, inputs: InputImage, outputs: OutputImage) -> None:
-        program = self.program
-        events = program.events
+    def _take_commands(self, slot: int) -> Batch:
+        batch = self.inbox.take() if self.inbox is not None else Batch([], [], 0)
+        if self.pending:
+            batch.commands[:0] = self.pending
+            self.pending = []
+        self.rejected += len(batch.rejected)
+        for r in batch.rejected[:MAX_REJECTION_EVENTS]:
+            self.event(slot, f"command rejected: {r.why}")
+        if len(batch.rejected) > MAX_REJECTION_EVENTS:
+            self.event(slot, f"and {len(batch.rejected) - MAX_REJECTION_EVENTS} more commands "
+                             f"rejected in this cycle")
+        if batch.dropped:
+            self.commands_dropped += batch.dropped
+            self.event(slot, f"{batch.dropped} commands dropped: more were waiting than the "
+                             f"inbox holds")
+        return batch
+
+    def event(self, slot: int, text: str) -> None:
+        """An event of the runtime's own (the program's are reported from its event list)."""
+        if self.progress is not None:
+            self.progress(f"[{slot * self.period:8.2f} s] {text}")
+        if self.telemetry is not None:
+            self.telemetry.publish("event", {"slot": slot, "text": text})
+
+    def _crash(self, slot: int, started: float, exc: Exception, inputs: InputImage | None,
+               batch: Batch) -> None:
+        """The same cycle: safe outputs, FAULT, the reason in the journal and the events."""
+        stage = self.stage
+        reason = f"{type(exc).__name__} in the {stage} stage at slot {slot}: {exc}"
+        self.crashed = reason
+        self.crash_traceback = traceback.format_exc()
+        last = self.last_outputs or OutputImage({})
+        outputs = safe(last)
+        try:
+            self.device.write(outputs)
+            self.last_outputs = outputs
+        except Exception as write_exc:
+            self.crashed += f"; the safe outputs could not be written: {write_exc}"
+        try:
+            self.program.fail(f"internal error: {reason}")
+        except Exception:  # a broken program: the runtime's own event still says why
+            self.event(slot, f"phase FAULT: internal error: {reason}")
+        if self.journal is not None and stage != "journal":
+            with contextlib.suppress(Exception):
+                self.journal.append({
+                    "slot": slot, "t": started, "crash": reason,
+                    "in": None if inputs is None else inputs.to_json(),
+                    "cmd": [c.text for c in batch.commands], "out": outputs.to_json()})
+        try:
+            self._report_events()
+            self._publish_stats()
+        except Exception:
+            pass
+
+    def _report_events(self) -> None:
+        events = self.program.events
         while self._events_seen < len(events):
             at, text = events[self._events_seen]
             self._events_seen += 1
@@ -126,6 +245,10 @@ class Runtime:
                 self.progress(f"[{at * self.period:8.2f} s] {text}")
             if self.telemetry is not None:
                 self.telemetry.publish("event", {"slot": at, "text": text})
+
+    def _report(self, slot: int, inputs: InputImage, outputs: OutputImage) -> None:
+        program = self.program
+        self._report_events()
         if slot % self.state_every == 0 and self.telemetry is not None:
             t0 = time.perf_counter()
             cx, cy = program.cascades["x"], program.cascades["y"]
@@ -160,9 +283,55 @@ class Runtime:
         if self.telemetry is not None:
             report["telemetry_dropped"] = self.telemetry.dropped
             report["telemetry_published"] = self.telemetry.published
+        if self.journal is not None:
+            report["journal_lost"] = self.journal.dropped
+        report["commands_rejected"] = self.rejected
+        report["commands_dropped"] = self.commands_dropped
         report["phase"] = self.program.phase.name
         report["fault"] = self.program.fault
+        if self.crashed is not None:
+            report["crashed"] = self.crashed
         self.status = report
         if self.telemetry is not None:
             self.telemetry.publish("stats", dict(report))
 
+
+class StallWatch:
+    """Reports a cycle that does not finish, from a thread of its own.
+
+    It looks every ``limit_s / 2``: a cycle still running after ``limit_s`` is reported once
+    (an event, the progress line, ``stall`` in the status). It cannot safely write to the
+    device while the cycle thread may be inside a request; the PLC's heartbeat watchdog drops
+    the valves after ``plant.watchdog_ms`` without a heartbeat.
+    """
+
+    def __init__(self, runtime: Runtime, limit_s: float) -> None:
+        self.runtime = runtime
+        self.limit_s = limit_s
+        self.stalls = 0
+        self._reported: float | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="stall-watch", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        rt = self.runtime
+        while not self._stop.wait(self.limit_s / 2):
+            started, stage, slot = rt.cycle_started, rt.stage, rt.schedule.slot
+            if started is None or started == self._reported:
+                continue
+            stalled = time.monotonic() - started
+            if stalled > self.limit_s:
+                self._reported = started
+                self.stalls += 1
+                text = (f"cycle stalled: slot {slot} has been in its {stage} stage for "
+                        f"{stalled * 1000:.0f} ms (limit {self.limit_s * 1000:g} ms); the "
+                        f"PLC watchdog drops the valves")
+                rt.status = {**rt.status, "stall": text}
+                rt.event(slot, text)
+                if rt.telemetry is not None:
+                    rt.telemetry.flush()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)

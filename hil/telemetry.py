@@ -5,17 +5,22 @@ Key space (every sample is a JSON object with ``seq``, a counter per key, and ``
 - ``hil/<station>/state``    per-cycle state at ``telemetry.rate_hz``: phase, positions (mm),
   valve outputs, cell outputs mu_E and mu_ctr of both cascades, fault
 - ``hil/<station>/stats``    cycle statistics once a second, with ``telemetry_dropped``
-- ``hil/<station>/event``    phase changes, strokes learned, faults, as they happen
+- ``hil/<station>/event``    phase changes, strokes learned, faults, rejected commands
 - ``hil/<station>/summary``  the learned transition states and the imitation report, at the end
 - ``hil/<station>/profile``  queryable: the station's profile (JSON)
 - ``hil/<station>/status``   queryable: phase, fault, cycle statistics now
-- ``hil/<station>/command``  subscribed: ``resume``, ``stop``, ``target x=MM``
+- ``hil/<station>/command``  subscribed: payloads go to a ``hil.commands.Inbox``
 
-The cycle only appends to a bounded deque (``publish``: no lock, no thread woken mid-cycle).
-At the end of its work the cycle calls ``flush``, and a thread encodes and puts what is queued
-while the cycle sleeps towards its next deadline, so the publisher holds the GIL when the cycle
-does not need it. A full deque drops the sample and counts it; the count goes out with the
-stats.
+The cycle only queues (``publish``); a thread encodes and puts while the cycle sleeps
+(``hil.offcycle``). A full queue drops the sample and counts it; the count goes out with the
+stats. State samples may also be dropped by Zenoh under congestion (the next one is 20 ms
+away); events, stats and the summary are few and must arrive, so their puts wait (on the
+publisher thread, never on the cycle's).
+
+Delivery at the end (``close``): after the last put the session asks a query through the
+router it is connected to and waits for the answer. A router handles the messages of one link
+in order, so the answer proves that the router has taken every sample put before it, and
+handed it to its subscribers, before this process goes away.
 
 By default the session is an embedded router listening on 127.0.0.1 (port from the OS), with
 multicast scouting off; a profile or ``--connect`` can point it at an existing router instead.
@@ -26,17 +31,21 @@ from __future__ import annotations
 import json
 import threading
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import zenoh
 
+from hil.commands import Inbox
+from hil.errors import UserError
+from hil.offcycle import OffCycleWorker
 from hil.profile import TelemetryConfig
 
-IDLE_WAIT_S = 0.1
-LINGER_S = 0.2
 Encoder = Callable[[Any], dict[str, Any]]
+KINDS = ("state", "stats", "event", "summary")
+CONFIRM_TIMEOUT_S = 2.0
+LINGER_S = 0.2
+"""An embedded router cannot ask anyone to confirm: it gives its links this long to send."""
 
 
 def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
@@ -48,6 +57,14 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> 
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("adminspace/enabled", "true")
     return config
+
+
+def open_session(config: zenoh.Config, what: str) -> zenoh.Session:
+    """``zenoh.open`` with its refusal as a user's error (a bad or busy endpoint)."""
+    try:
+        return zenoh.open(config)
+    except zenoh.ZError as exc:
+        raise UserError(f"{what}: Zenoh refused the session: {exc}") from None
 
 
 def listening_locators(session: zenoh.Session, mode: str) -> list[str]:
@@ -62,28 +79,27 @@ def listening_locators(session: zenoh.Session, mode: str) -> list[str]:
 
 class Telemetry:
     def __init__(self, config: TelemetryConfig, station: str, profile_json: dict[str, Any],
-                 status: Callable[[], dict[str, Any]]) -> None:
+                 status: Callable[[], dict[str, Any]], inbox: Inbox | None = None) -> None:
         self.config = config
         self.prefix = f"hil/{station}"
         listen = config.listen if config.mode != "client" else ()
-        self.session = zenoh.open(session_config(config.mode, listen, config.connect))
+        endpoints = ", ".join([*listen, *config.connect])
+        self.session = open_session(session_config(config.mode, listen, config.connect),
+                                    f"telemetry ({config.mode} on {endpoints})")
         self.endpoints = listening_locators(self.session, config.mode) if listen else []
-        self._queue: deque[tuple[str, int, Any, Encoder | None]] = deque()
-        self._capacity = config.queue
-        self._stop = False
-        self._wake = threading.Event()
-        self.dropped = 0
         self.published = 0
+        self.put_errors = 0
+        self.confirmed_s: float | None = None
+        """How long the delivery confirmation at ``close`` took; None if there was none."""
         self._seq: dict[str, int] = {}
-        # state samples may be dropped under congestion (the next one is 20 ms away); events,
-        # stats and the summary are few and must arrive, so their puts wait (on this thread,
-        # never on the cycle's)
+        self._lock = threading.Lock()
+        # state samples may be dropped under congestion; events, stats and the summary wait
         self._publishers = {
             kind: self.session.declare_publisher(
                 f"{self.prefix}/{kind}", encoding=zenoh.Encoding.APPLICATION_JSON,
                 congestion_control=(zenoh.CongestionControl.DROP if kind == "state"
                                     else zenoh.CongestionControl.BLOCK))
-            for kind in ("state", "stats", "event", "summary")
+            for kind in KINDS
         }
         profile_bytes = json.dumps(profile_json).encode()
         self._queryables = [
@@ -96,65 +112,64 @@ class Telemetry:
                 lambda q: q.reply(q.key_expr, json.dumps(status()).encode(),
                                   encoding=zenoh.Encoding.APPLICATION_JSON)),
         ]
-        self._commands = self.session.declare_subscriber(
-            f"{self.prefix}/command", zenoh.handlers.RingChannel(64))
-        self._thread = threading.Thread(target=self._run, name="telemetry", daemon=True)
-        self._thread.start()
+        self.inbox = inbox
+        self._commands = (self.session.declare_subscriber(
+            f"{self.prefix}/command", lambda s: inbox.offer(s.payload.to_bytes()))
+            if inbox is not None else None)
+        self._worker: OffCycleWorker[tuple[str, int, Any, Encoder | None]] = OffCycleWorker(
+            "telemetry", self._put, config.queue)
         self.closed = False
 
+    @property
+    def dropped(self) -> int:
+        return self._worker.dropped + self.put_errors
+
     def publish(self, kind: str, payload: Any, encode: Encoder | None = None) -> None:
-        """Queue one sample; never blocks.
+        """Queue one sample; never blocks; any thread.
 
         ``payload`` is a JSON-ready dict, or anything ``encode`` turns into one on the publisher
         thread (so the cycle hands over references instead of building the message). Nothing
         in it may be changed afterwards.
         """
-        seq = self._seq.get(kind, 0)
-        self._seq[kind] = seq + 1
-        if len(self._queue) >= self._capacity:
-            self.dropped += 1
-        else:
-            self._queue.append((kind, seq, payload, encode))
-
-    def commands(self) -> tuple[str, ...]:
-        """Commands received since the last call (non-blocking)."""
-        received = []
-        for _ in range(64):
-            sample = self._commands.try_recv()
-            if sample is None:
-                break
-            received.append(sample.payload.to_string().strip())
-        return tuple(received)
+        with self._lock:
+            seq = self._seq.get(kind, 0)
+            self._seq[kind] = seq + 1
+            self._worker.submit((kind, seq, payload, encode))
 
     def flush(self) -> None:
         """Let the publisher thread send what is queued (call when the cycle's work is done)."""
-        if self._queue:
-            self._wake.set()
+        self._worker.wake()
 
-    def _run(self) -> None:
-        while True:
-            self._wake.wait(IDLE_WAIT_S)
-            self._wake.clear()
-            stopping = self._stop
-            while self._queue:
-                kind, seq, payload, encode = self._queue.popleft()
-                message = encode(payload) if encode is not None else payload
-                message["seq"] = seq
-                try:
-                    self._publishers[kind].put(json.dumps(message, separators=(",", ":")))
-                    self.published += 1
-                except zenoh.ZError:
-                    self.dropped += 1
-            if stopping:
-                return
+    def _put(self, item: tuple[str, int, Any, Encoder | None]) -> None:
+        kind, seq, payload, encode = item
+        message = encode(payload) if encode is not None else payload
+        message["seq"] = seq
+        try:
+            self._publishers[kind].put(json.dumps(message, separators=(",", ":")))
+            self.published += 1
+        except zenoh.ZError:
+            self.put_errors += 1
+
+    def _confirm_delivery(self) -> None:
+        """A query through the connected router, after the last put (see the module doc)."""
+        if not self.config.connect:
+            time.sleep(LINGER_S)
+            return
+        t0 = time.perf_counter()
+        try:
+            for _ in self.session.get(f"{self.prefix}/_delivered", timeout=CONFIRM_TIMEOUT_S):
+                pass
+        except zenoh.ZError:
+            return
+        self.confirmed_s = time.perf_counter() - t0
 
     def close(self, timeout_s: float = 5.0) -> None:
-        """Send what is queued, then close the session; safe to call twice."""
+        """Send what is queued, confirm delivery, then close the session; safe to call twice."""
         if self.closed:
             return
         self.closed = True
-        self._stop = True
-        self._wake.set()
-        self._thread.join(timeout_s)
-        time.sleep(LINGER_S)  # let the last samples leave before the links close
+        if self._commands is not None:
+            self._commands.undeclare()
+        self._worker.close(timeout_s)
+        self._confirm_delivery()
         self.session.close()

@@ -166,7 +166,7 @@ def test_write_sends_command_and_heartbeat(setup):
 
 
 def test_unreadable_dbc_is_a_configuration_error(tmp_path):
-    from devices.base import DeviceConfigurationError
+    from hil.device import DeviceConfigurationError
 
     bad = tmp_path / "bad.dbc"
     bad.write_text("BO_ this is not a dbc")

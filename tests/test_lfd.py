@@ -6,6 +6,7 @@ import pytest
 from lfd_helpers import VALVES, eq8_history, run_virtual, workpiece_bound_mm
 
 from hil import profile
+from hil.commands import Resume, Stop, Target
 from hil.lfd import Phase
 
 
@@ -109,7 +110,7 @@ def test_closed_loop_imitation_survives_a_push_and_a_new_target():
         if im is not None and im.step == "move" and im.n == 3 and "push" not in pushed:
             pushed["push"] = st.plant.x.x
             st.plant.x.displace(-150.0)  # someone shoves the carriage back
-            rt.pending.append("target x=520")  # and the operator moves the goal
+            rt.pending.append(Target("x", 520.0))  # and the operator moves the goal
 
     program, *_ = run_virtual(['lfd.demonstration="simulation"',
                                'lfd.imitation="closed_loop"'], hook=hook)
@@ -153,7 +154,7 @@ def test_wire_break_faults_the_axis_and_resume_completes():
             st.write_holding({"fault_inject": 1})
         if p.phase is Phase.HOLD and "repair" in seen and "resume" not in seen:
             seen["resume"] = slot
-            rt.pending.append("resume")
+            rt.pending.append(Resume())
         if "break" in seen and "repair" not in seen and slot > seen["break"] + 50:
             seen["repair"] = slot
             st.write_holding({"fault_inject": 0})
@@ -174,7 +175,7 @@ def test_wire_break_faults_the_axis_and_resume_completes():
 def test_stop_command_leaves_the_valves_safe():
     def hook(rt):
         if rt.program.phase is Phase.DEMO_X and rt.schedule.slot > 150:
-            rt.pending.append("stop")
+            rt.pending.append(Stop())
 
     program, device, recorder, _ = run_virtual(hook=hook)
     assert program.phase is Phase.DONE

@@ -1,11 +1,11 @@
-"""The Modbus/TCP client: framing checked against pymodbus's own framer, split, joined and
-broken frames, and a fake server on loopback that misbehaves on purpose."""
+"""The Modbus/TCP client: framing checked against pymodbus's own framer, and every way a reply
+can be wrong on the stream (split, joined, late, another unit, a wrong length, garbage), each
+skipped, named and counted with the good reply behind it still decoded."""
 
 import socket
-import struct
-import threading
 
 import pytest
+from modbus_fakes import FakePlc, exception_reply, frame, good_reply
 from pymodbus.framer import FramerSocket
 from pymodbus.pdu import DecodePDU
 from pymodbus.pdu.bit_message import ReadDiscreteInputsRequest, WriteMultipleCoilsRequest
@@ -15,19 +15,20 @@ from pymodbus.pdu.register_message import (
     WriteMultipleRegistersRequest,
 )
 
-from devices.base import DeviceTimeoutError
 from devices.modbus_tcp import (
-    FrameReader,
-    MalformedFrame,
+    ConnectionLost,
     ModbusExceptionResponse,
     ModbusTcpClient,
+    ReplyFinder,
     decode_bits,
     decode_registers,
     encode_request,
     read_request,
+    reply_length,
     write_coils_request,
     write_registers_request,
 )
+from hil.device import DeviceTimeoutError
 
 
 def pymodbus_frame(pdu, tid=7, unit=1):
@@ -51,67 +52,81 @@ def test_requests_match_pymodbus(ours, theirs):
     assert encode_request(7, 1, ours) == pymodbus_frame(theirs)
 
 
-def test_reader_handles_split_and_joined_frames():
-    reply = ReadInputRegistersResponse(registers=[1, 2, 65535])
-    a = pymodbus_frame(reply, tid=1)
-    b = pymodbus_frame(reply, tid=2)
-    reader = FrameReader()
-    stream = a + b
-    frames = []
-    for i in range(len(stream)):  # one byte at a time
-        frames += reader.feed(stream[i:i + 1])
-    assert [f.transaction for f in frames] == [1, 2]
-    assert decode_registers(frames[0].pdu, 3, "t") == [1, 2, 65535]
-    assert [f.transaction for f in FrameReader().feed(a + b)] == [1, 2]  # joined
+def test_reply_lengths_by_hand():
+    assert reply_length(read_request(2, 0, 16)) == 4  # fc, byte count, 2 bytes
+    assert reply_length(read_request(1, 0, 9)) == 4
+    assert reply_length(read_request(3, 0, 10)) == 22
+    assert reply_length(write_coils_request(0, [True] * 6)) == 5
 
 
-@pytest.mark.parametrize(
-    ("data", "message"),
-    [(b"\x00\x01\x00\x05\x00\x06\x01\x04\x02\x00\x01", "protocol id 5"),
-     (b"\x00\x01\x00\x00\x01\x06\x01\x04", "length 262"),
-     (b"\x00\x01\x00\x00\x00\x01\x01", "length 1")],
-)
-def test_reader_rejects_broken_headers(data, message):
-    with pytest.raises(MalformedFrame, match=message):
-        FrameReader().feed(data)
+REPLY = ReadInputRegistersResponse(registers=[1, 2, 65535])
+
+
+def finder_with(*chunks):
+    f = ReplyFinder()
+    for c in chunks:
+        f.buffer += c
+    return f
+
+
+def test_split_and_joined_replies():
+    a = pymodbus_frame(REPLY, tid=1)
+    b = pymodbus_frame(REPLY, tid=2)
+    f = ReplyFinder()
+    got = None
+    for i in range(len(a)):  # one byte at a time
+        assert got is None
+        f.buffer += a[i:i + 1]
+        got = f.find(1, 1, 4, 8)
+    assert decode_registers(got, 3, "t") == [1, 2, 65535]
+    joined = finder_with(a + b)
+    assert joined.find(1, 1, 4, 8) is not None and joined.find(2, 1, 4, 8) is not None
+    assert not joined.rejected
+
+
+@pytest.mark.parametrize(("before", "kind", "named"), [
+    (pymodbus_frame(REPLY, tid=6), "wrong transaction id", "a reply to transaction 6, asked 7"),
+    (pymodbus_frame(REPLY, tid=7, unit=9), "wrong unit id", "a reply from unit 9, asked unit 1"),
+    (frame(7, 1, bytes([4, 6, 0, 1, 0, 2, 0, 3, 0, 0]), length=11), "wrong length",
+     "a reply with length field 11, expected 9"),
+    (b"\x00\x01\x00\x07\x00\x03\x01\x02\x00", "garbage bytes", "9 bytes that are no Modbus"),
+])
+def test_a_bad_reply_before_the_good_one_is_named_counted_and_skipped(before, kind, named):
+    f = finder_with(before, pymodbus_frame(REPLY, tid=7))
+    pdu = f.find(7, 1, 4, 8)
+    assert decode_registers(pdu, 3, "t") == [1, 2, 65535]
+    assert f.rejected[kind] >= 1
+    assert named in f.last_problem
+    assert not f.buffer  # nothing left to confuse the next request
+
+
+def test_garbage_alone_keeps_waiting_and_says_what_it_got():
+    f = finder_with(b"\xde\xad\xbe\xef" * 10)
+    assert f.find(7, 1, 4, 8) is None
+    assert "bytes that are no Modbus/TCP frame: de ad be ef" in f.last_problem
+    assert len(f.buffer) <= 6  # a header split across segments can still complete
 
 
 def test_decoders_check_byte_counts():
-    with pytest.raises(MalformedFrame, match="does not carry 3 registers"):
+    with pytest.raises(Exception, match="does not carry 3 registers"):
         decode_registers(b"\x04\x04\x00\x01\x00\x02", 3, "FC4")
-    with pytest.raises(MalformedFrame, match="does not carry 16 bits"):
+    with pytest.raises(Exception, match="does not carry 16 bits"):
         decode_bits(b"\x02\x01\xff", 16, "FC2")
     assert decode_bits(b"\x02\x02\x05\x80", 16, "FC2")[:3] == [True, False, True]
 
 
-class FakeServer:
-    """A loopback server that answers each request with whatever ``answer`` returns."""
+@pytest.fixture
+def plc(request):
+    servers = []
 
-    def __init__(self, answer):
-        self.answer = answer
-        self.listener = socket.create_server(("127.0.0.1", 0))
-        self.port = self.listener.getsockname()[1]
-        self.thread = threading.Thread(target=self._serve, daemon=True)
-        self.thread.start()
+    def start(script):
+        s = FakePlc(script)
+        servers.append(s)
+        return s
 
-    def _serve(self):
-        conn, _ = self.listener.accept()
-        with conn:
-            conn.settimeout(5)
-            while True:
-                try:
-                    head = conn.recv(7)
-                except OSError:
-                    return
-                if len(head) < 7:
-                    return
-                tid, _, length, unit = struct.unpack(">HHHB", head)
-                pdu = conn.recv(length - 1)
-                for chunk in self.answer(tid, unit, pdu):
-                    conn.sendall(chunk)
-
-    def close(self):
-        self.listener.close()
+    yield start
+    for s in servers:
+        s.close()
 
 
 def client_for(server, timeout=0.2):
@@ -120,54 +135,54 @@ def client_for(server, timeout=0.2):
     return c
 
 
-def test_exception_response_keeps_the_connection():
-    server = FakeServer(lambda tid, unit, pdu: [encode_request(tid, unit, bytes([pdu[0] | 0x80, 2]))])
+def test_exception_response_keeps_the_connection(plc):
+    server = plc(lambda req: [exception_reply(req, 2)])
     c = client_for(server)
-    with pytest.raises(ModbusExceptionResponse, match="FC4 address 9 count 1: exception 2 "
+    with pytest.raises(ModbusExceptionResponse, match=r"FC4 address 9 count 1: exception 2 "
                                                       r"\(illegal data address\)"):
         c.read_registers(4, 9, 1)
     assert c.connected
     c.close()
-    server.close()
 
 
-def test_stale_replies_are_skipped_and_split_replies_reassembled():
-    def answer(tid, unit, pdu):
-        stale = encode_request((tid - 1) & 0xFFFF, unit, b"\x04\x02\x00\x09")
-        good = encode_request(tid, unit, b"\x04\x02\x00\x2a")
-        joined = stale + good
-        return [joined[:5], joined[5:11], joined[11:]]
+def test_late_replies_are_skipped_over_the_wire(plc):
+    def script(req):  # the reply to the previous request, then this one, in three segments
+        joined = good_reply(req.__class__(0, 0, (req.tid - 1) & 0xFFFF, 1, req.pdu)) \
+            + good_reply(req, registers={0: 42})
+        return [joined[:5], joined[5:14], joined[14:]]
 
-    server = FakeServer(answer)
-    c = client_for(server)
+    c = client_for(plc(script))
     assert c.read_registers(4, 0, 1) == [42]
-    assert c.stale_replies == 1
+    assert c.rejected["wrong transaction id"] == 1
     c.close()
-    server.close()
 
 
-def test_silence_is_a_timeout_and_garbage_closes():
-    server = FakeServer(lambda tid, unit, pdu: [])
-    c = client_for(server, timeout=0.05)
-    with pytest.raises(DeviceTimeoutError, match="no reply within 50 ms"):
+def test_silence_is_a_timeout_that_keeps_the_connection(plc):
+    c = client_for(plc(lambda req: []), timeout=0.05)
+    with pytest.raises(DeviceTimeoutError, match="no reply within 50 ms$"):
         c.read_bits(2, 0, 8)
     assert c.connected  # a late reply would be skipped by its transaction id
     c.close()
-    server.close()
-    server = FakeServer(lambda tid, unit, pdu: [b"\x00\x01\x00\x07\x00\x03\x01\x02\x00"])
-    c = client_for(server)
-    with pytest.raises(MalformedFrame, match="protocol id 7"):
+
+
+def test_a_reply_with_a_wrong_transaction_id_is_named_in_the_timeout(plc):
+    def script(req):
+        return [good_reply(req.__class__(0, 0, (req.tid + 100) & 0xFFFF, 1, req.pdu))]
+
+    c = client_for(plc(script), timeout=0.05)
+    with pytest.raises(DeviceTimeoutError, match=r"no reply within 50 ms \(got a reply to "
+                                                 r"transaction \d+, asked \d+\)"):
+        c.read_bits(2, 0, 8)
+    c.close()
+
+
+def test_a_closed_connection_is_named(plc):
+    from modbus_fakes import CLOSE
+
+    c = client_for(plc(lambda req: CLOSE))
+    with pytest.raises(ConnectionLost, match="connection closed by the server"):
         c.read_bits(2, 0, 8)
     assert not c.connected
-    server.close()
-
-
-def test_wrong_function_or_unit_in_reply():
-    server = FakeServer(lambda tid, unit, pdu: [encode_request(tid, 9, b"\x04\x02\x00\x01")])
-    c = client_for(server)
-    with pytest.raises(MalformedFrame, match="reply from unit 9"):
-        c.read_registers(4, 0, 1)
-    server.close()
 
 
 def test_connect_refused_is_named():

@@ -39,7 +39,7 @@ def bad(tmp_path: Path, old: str, new: str) -> Path:
     ("old", "new", "message"),
     [
         ("period_ms = 10", "period_ms = \"fast\"", r"key cycle.period_ms: expected a number, got 'fast'"),
-        ("period_ms = 10", "period_ms = 5", r"key modbus.timeout_ms: 3 ms: twice that .* does not fit in the cycle of 5 ms"),
+        ("period_ms = 10", "period_ms = 5", r"key modbus.timeout_ms: 3 ms: twice that .* does not fit in the I/O budget of 4 ms .*the cycle is 5 ms"),
         ("lf = 1.0", "lf = 0", r"key lfd.lf: 0 is outside \(0, 1\]"),
         ("trajectory = [\"k21\", \"k14\"]", "trajectory = [\"k21\", \"k19\"]", r"key lfd.trajectory: \['k21', 'k19'\]"),
         ("x_retract = 1 ", "x_retract = 0 ", r"key io.coils.x_retract: address 0 is already used by x_extend"),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from hil.contract import made_safe
 from hil.image import InputImage, OutputImage
 from hil.profile import Profile
 from hil.s7_analog import to_word
@@ -50,7 +51,7 @@ class Station:
     def outputs(self) -> Outputs:
         """What the output image holds: the bridge's commands unless the watchdog overrides."""
         if self.safe_forced:
-            return Outputs(magnet=self.commanded.magnet)
+            return Outputs(**made_safe(vars(self.commanded)))
         return self.commanded
 
     def output_bits(self) -> dict[str, bool]:

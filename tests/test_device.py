@@ -2,9 +2,9 @@
 
 import pytest
 
-from devices.base import Device, DeviceStateError, State
 from devices.sim import SimDevice
 from hil import profile
+from hil.device import Device, DeviceStateError, State
 from hil.image import InputImage, OutputImage
 
 
@@ -12,6 +12,7 @@ class Recording(Device):
     def __init__(self):
         super().__init__()
         self.calls = []
+        self.written = []
 
     def _on_configure(self):
         self.calls.append("configure")
@@ -30,6 +31,7 @@ class Recording(Device):
 
     def _write(self, outputs):
         self.calls.append("write")
+        self.written.append(outputs)
 
 
 def test_lifecycle_order_and_state_errors():
@@ -43,11 +45,38 @@ def test_lifecycle_order_and_state_errors():
         d.configure()
     d.activate()
     d.read()
-    d.write(OutputImage({}))
+    d.write(OutputImage({"x_extend": True, "z_down": True, "magnet": True}, {"heartbeat": 7}))
     d.shutdown()
     d.shutdown()  # twice: nothing more happens
     assert d.state is State.FINALIZED
-    assert d.calls == ["configure", "activate", "write", "deactivate", "shutdown"]
+    # leaving ACTIVE writes the safe state first: valves and Z off, the magnet as it was
+    assert d.calls == ["configure", "activate", "write", "write", "deactivate", "shutdown"]
+    assert d.written[-1].bits == {"x_extend": False, "x_retract": False, "y_extend": False,
+                                  "y_retract": False, "z_down": False, "magnet": True}
+    assert d.written[-1].data == {"heartbeat": 7}
+
+
+def test_a_failing_safe_write_is_kept_and_the_device_still_leaves_active():
+    class Broken(Recording):
+        def _write_safe(self, outputs):
+            raise OSError("link down")
+
+    d = Broken()
+    d.configure()
+    d.activate()
+    d.deactivate()
+    assert d.state is State.INACTIVE
+    assert d.safe_write_error == "OSError: link down"
+    assert d.calls[-1] == "deactivate"
+
+
+def test_a_magnet_never_written_is_left_out_of_the_safe_state():
+    d = Recording()
+    d.configure()
+    d.activate()
+    d.deactivate()
+    assert d.written[-1].bits == {"x_extend": False, "x_retract": False, "y_extend": False,
+                                  "y_retract": False, "z_down": False}
 
 
 def test_shutdown_from_any_state():

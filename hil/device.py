@@ -7,6 +7,10 @@
 are never written in any other state. A communication fault does not raise out of ``read``: it
 comes back as an image with ``ok`` False and a named ``fault``, so the loop keeps its schedule
 while the driver reconnects with backoff.
+
+Leaving ACTIVE (``deactivate``, or ``shutdown`` from ACTIVE) writes the station contract's safe
+state derived from the last outputs written: valves centred, Z up, the magnet as it was, so a
+carried workpiece stays held (``hil.contract``). A driver only says how to write it.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ from __future__ import annotations
 import abc
 import enum
 
+from hil.contract import made_safe
 from hil.image import InputImage, OutputImage
 
 
@@ -49,6 +54,10 @@ class Device(abc.ABC):
 
     def __init__(self) -> None:
         self.state = State.UNCONFIGURED
+        self.last_outputs: OutputImage | None = None
+        """What the last ``write`` asked for (the safe state keeps its magnet)."""
+        self.safe_write_error: str | None = None
+        """Why writing the safe state failed at the last deactivate, if it did."""
 
     def configure(self) -> None:
         self._require(State.UNCONFIGURED, "configure")
@@ -61,9 +70,18 @@ class Device(abc.ABC):
         self.state = State.ACTIVE
 
     def deactivate(self) -> None:
-        """Write the safe outputs (best effort) and leave ACTIVE."""
+        """Write the safe outputs (best effort, the failure kept in ``safe_write_error``) and
+        leave ACTIVE."""
         self._require(State.ACTIVE, "deactivate")
         try:
+            self.safe_write_error = None
+            last = self.last_outputs
+            safe = OutputImage(made_safe(None if last is None else last.bits),
+                               {} if last is None else dict(last.data))
+            try:
+                self._write_safe(safe)
+            except (DeviceError, OSError) as exc:
+                self.safe_write_error = f"{type(exc).__name__}: {exc}"
             self._on_deactivate()
         finally:
             self.state = State.INACTIVE
@@ -83,6 +101,7 @@ class Device(abc.ABC):
 
     def write(self, outputs: OutputImage) -> None:
         self._require(State.ACTIVE, "write")
+        self.last_outputs = outputs
         self._write(outputs)
 
     def _require(self, state: State, action: str) -> None:
@@ -96,8 +115,13 @@ class Device(abc.ABC):
     def _on_activate(self) -> None:
         """Open connections (a failed first connect may be left to the reconnect logic)."""
 
+    def _write_safe(self, outputs: OutputImage) -> None:
+        """Write the safe state. ``outputs.bits`` may lack the magnet (never commanded: leave
+        it as it is). Raise DeviceError when it cannot be written."""
+        self._write(outputs)
+
     def _on_deactivate(self) -> None:
-        """Write the safe state, close connections."""
+        """Close connections (the safe state is already written)."""
 
     def _on_shutdown(self) -> None:
         """Release what configure took."""

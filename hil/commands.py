@@ -1,0 +1,188 @@
+"""Operator commands, parsed and range-checked at the edge before the program sees one.
+
+Anyone who can reach the station's Zenoh network can put on ``hil/<station>/command``, so every
+payload is untrusted: empty, huge, not UTF-8, in a burst of thousands. ``parse`` turns a payload
+into a typed command or raises ``CommandError`` naming the payload and what is wrong with it;
+``Inbox`` takes payloads from the network thread and hands them to the cycle, bounded in count
+per cycle and in memory, never silently dropping one and never dropping a ``stop``.
+
+The commands (their text is also how the journal keeps them):
+
+    resume           leave HOLD: home, then the interrupted phase
+    stop             end the process; the outputs go to the safe state
+    target x=MM      closed-loop imitation: a new goal for the axis, 0 <= MM <= its length
+
+Faults the runtime raises itself (its watchdog, an exception in a cycle) reach the program as
+``Fault`` and are journaled as ``fault <reason>``; the network cannot send them.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+MAX_COMMAND_BYTES = 256
+QUOTE_CHARS = 40
+USAGE = "resume, stop, target x=MM, target y=MM"
+
+
+@dataclass(frozen=True)
+class Resume:
+    @property
+    def text(self) -> str:
+        return "resume"
+
+
+@dataclass(frozen=True)
+class Stop:
+    @property
+    def text(self) -> str:
+        return "stop"
+
+
+@dataclass(frozen=True)
+class Target:
+    axis: str
+    mm: float
+
+    @property
+    def text(self) -> str:
+        return f"target {self.axis}={self.mm!r}"
+
+
+@dataclass(frozen=True)
+class Fault:
+    reason: str
+
+    @property
+    def text(self) -> str:
+        return f"fault {self.reason}"
+
+
+Command = Resume | Stop | Target | Fault
+
+
+class CommandError(ValueError):
+    """A payload that is no command; the message quotes it and says why."""
+
+
+def quote(payload: bytes | str) -> str:
+    """A short printable rendering of an untrusted payload, for events and logs."""
+    text = payload if isinstance(payload, str) else payload.decode("utf-8", "replace")
+    shown = repr(text[:QUOTE_CHARS])
+    return shown + (f" (+{len(text) - QUOTE_CHARS} chars)" if len(text) > QUOTE_CHARS else "")
+
+
+def parse(payload: bytes | str, lengths: Mapping[str, float], *,
+          internal: bool = False) -> Command:
+    """One command from the network (or, ``internal``, from the journal)."""
+    raw = payload.encode() if isinstance(payload, str) else bytes(payload)
+    if len(raw) > MAX_COMMAND_BYTES:
+        raise CommandError(f"{quote(raw)}: {len(raw)} bytes, longer than the "
+                           f"{MAX_COMMAND_BYTES} a command may have")
+    try:
+        text = raw.decode("utf-8").strip()
+    except UnicodeDecodeError:
+        raise CommandError(f"{len(raw)} bytes {raw[:16].hex(' ')}: not UTF-8 text") from None
+    if not text:
+        raise CommandError("an empty command")
+    if not text.isprintable():
+        raise CommandError(f"{quote(text)}: contains control characters")
+    word, _, arg = text.partition(" ")
+    arg = arg.strip()
+    if word in ("resume", "stop") and not arg:
+        return Resume() if word == "resume" else Stop()
+    if word == "target":
+        return _target(text, arg, lengths)
+    if word == "fault" and internal:
+        return Fault(arg or "runtime fault")
+    raise CommandError(f"{quote(text)}: unknown command (one of: {USAGE})")
+
+
+def _target(text: str, arg: str, lengths: Mapping[str, float]) -> Target:
+    axis, sep, value = (part.strip() for part in arg.partition("="))
+    if not sep or not axis or not value:
+        raise CommandError(f"{quote(text)}: expected target x=MM or target y=MM")
+    if axis not in lengths:
+        raise CommandError(f"{quote(text)}: no axis {quote(axis)} (x or y)")
+    try:
+        mm = float(value)
+    except ValueError:
+        raise CommandError(f"{quote(text)}: {quote(value)} is not a number of mm") from None
+    length = lengths[axis]
+    if not math.isfinite(mm) or not 0.0 <= mm <= length:
+        raise CommandError(f"{quote(text)}: {axis} {value} mm is outside 0..{length:g} mm")
+    return Target(axis, mm)
+
+
+@dataclass(frozen=True)
+class Rejected:
+    why: str
+    sender: str | None = None
+
+
+@dataclass
+class Batch:
+    """What the cycle takes from the inbox."""
+
+    commands: list[Command]
+    rejected: list[Rejected]
+    dropped: int
+    """Payloads lost because more than the inbox holds were waiting (counted, never a stop)."""
+
+
+class Inbox:
+    """Commands from the network thread to the cycle thread.
+
+    ``offer`` (any thread) parses the payload at once; ``take`` (the cycle) returns at most
+    ``per_cycle`` items in arrival order, the rest wait for the next cycle. More than
+    ``capacity`` waiting items are counted as dropped, except a ``stop``, which is latched
+    outside the queue and comes first.
+    """
+
+    def __init__(self, lengths: Mapping[str, float], capacity: int = 1024,
+                 per_cycle: int = 32) -> None:
+        self.lengths = dict(lengths)
+        self.capacity = capacity
+        self.per_cycle = per_cycle
+        self._items: deque[Command | Rejected] = deque()
+        self._lock = threading.Lock()
+        self._stop = False
+        self._dropped = 0
+        self.received = 0
+
+    def offer(self, payload: bytes, sender: str | None = None) -> None:
+        try:
+            item: Command | Rejected = parse(payload, self.lengths)
+        except CommandError as exc:
+            item = Rejected(str(exc), sender)
+        with self._lock:
+            self.received += 1
+            if isinstance(item, Stop):
+                self._stop = True
+            elif len(self._items) >= self.capacity:
+                self._dropped += 1
+            else:
+                self._items.append(item)
+
+    def take(self) -> Batch:
+        batch = Batch([], [], 0)
+        with self._lock:
+            if self._stop:
+                self._stop = False
+                batch.commands.append(Stop())
+            for _ in range(min(self.per_cycle, len(self._items))):
+                item = self._items.popleft()
+                if isinstance(item, Rejected):
+                    batch.rejected.append(item)
+                else:
+                    batch.commands.append(item)
+            batch.dropped, self._dropped = self._dropped, 0
+        return batch
+
+    @property
+    def waiting(self) -> int:
+        return len(self._items) + int(self._stop)

@@ -1,0 +1,79 @@
+"""Work the cycle hands to a thread of its own: encoding and sending telemetry, writing the journal.
+
+The cycle only appends to a bounded deque (``submit``: no lock, no wake-up mid-cycle) and calls
+``wake`` when its own work is done, so the worker holds the GIL while the cycle sleeps towards
+its next deadline rather than at it. A full deque refuses the item and counts it; what to do
+about that is the caller's (telemetry state samples may go, journal records are counted as lost
+and the gap is written down).
+
+Measured before this existed: the journal's flush on the cycle thread took 12.4 ms once in a
+6864-cycle virtual run, longer than the 10 ms period.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from collections.abc import Callable
+from typing import Generic, TypeVar
+
+T = TypeVar("T")
+IDLE_WAIT_S = 0.1
+"""A worker also looks for work this often without being woken (items submitted outside a
+cycle, e.g. by another thread, are not stranded)."""
+
+
+class OffCycleWorker(Generic[T]):
+    def __init__(self, name: str, handle: Callable[[T], None], capacity: int,
+                 on_error: Callable[[T, Exception], None] | None = None) -> None:
+        self.handle = handle
+        self.capacity = capacity
+        self.on_error = on_error
+        self.dropped = 0
+        self.done = 0
+        self.failed = 0
+        self._queue: deque[T] = deque()
+        self._wake = threading.Event()
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def submit(self, item: T) -> bool:
+        """Queue one item; never blocks. False (and counted) when the queue is full."""
+        if len(self._queue) >= self.capacity:
+            self.dropped += 1
+            return False
+        self._queue.append(item)
+        return True
+
+    def wake(self) -> None:
+        if self._queue:
+            self._wake.set()
+
+    @property
+    def pending(self) -> int:
+        return len(self._queue)
+
+    def _run(self) -> None:
+        while True:
+            self._wake.wait(IDLE_WAIT_S)
+            self._wake.clear()
+            stopping = self._stopping
+            while self._queue:
+                item = self._queue.popleft()
+                try:
+                    self.handle(item)
+                    self.done += 1
+                except Exception as exc:  # one bad item must not end the worker
+                    self.failed += 1
+                    if self.on_error is not None:
+                        self.on_error(item, exc)
+            if stopping:
+                return
+
+    def close(self, timeout_s: float = 5.0) -> bool:
+        """Handle what is queued, then end the thread; True if it finished in time."""
+        self._stopping = True
+        self._wake.set()
+        self._thread.join(timeout_s)
+        return not self._thread.is_alive()

@@ -1,0 +1,248 @@
+"""The S7 driver against a PLC that misbehaves on purpose (tests/modbus_fakes.py): it never
+raises out of a cycle, names every fault, closes a half-open connection after a bounded number
+of timeouts, backs off without hammering, applies the exception-code policy, and leaves the
+outputs in the station contract's safe state with the magnet as it was."""
+
+import struct
+import time
+
+import pytest
+from modbus_fakes import CLOSE, FakePlc, exception_reply, good_reply
+
+from devices.s7_modbus import MAX_TIMEOUTS, S7ModbusDevice
+from hil import profile
+from hil.contract import FORCED_OFF, MAGNET
+from hil.device import DeviceConfigurationError
+from hil.image import OutputImage
+
+PERIOD_S = 0.05  # a slow cycle: the fake server is a thread that the host may delay
+
+
+def device_for(server, *extra):
+    p = profile.load(overrides=[f"modbus.port={server.port}", "cycle.period_ms=50",
+                                "modbus.timeout_ms=20", "modbus.io_budget_ms=45",
+                                "modbus.reconnect_delay_ms=20",
+                                "modbus.reconnect_delay_max_ms=160", *extra])
+    d = S7ModbusDevice(p.modbus, p.io)
+    d.configure()
+    return d, p
+
+
+@pytest.fixture
+def plc():
+    servers = []
+
+    def start(script):
+        s = FakePlc(script)
+        servers.append(s)
+        return s
+
+    yield start
+    for s in servers:
+        s.close()
+
+
+def cycles(device, seconds, outputs=None):
+    """Read and write like the loop does for ``seconds``; the images read."""
+    images = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:  # bounded by the time
+        images.append(device.read())
+        if outputs is not None:
+            device.write(outputs)
+        time.sleep(PERIOD_S)
+    return images
+
+
+OUT = OutputImage({"x_extend": True, "magnet": True, "x_retract": False, "y_extend": False,
+                   "y_retract": False, "z_down": False}, {"heartbeat": 1, "lfd_phase": 3})
+
+
+def coil_writes(server):
+    """(address, [bits]) of every FC15 the server got."""
+    result = []
+    for r in server.requests:
+        if r.function == 15:
+            address, count, nbytes = struct.unpack_from(">HHB", r.pdu, 1)
+            packed = r.pdu[6:6 + nbytes]
+            result.append((address, [bool(packed[i // 8] >> (i % 8) & 1) for i in range(count)]))
+    return result
+
+
+def test_a_good_plc_gives_the_image_and_takes_the_outputs(plc):
+    server = plc(lambda req: [good_reply(req, bits={8: True}, registers={0: 1234})])
+    d, p = device_for(server)
+    d.activate()
+    image = d.read()
+    assert image.ok and image.bits["x_at_min"] and image.words["x_position"] == 1234
+    d.write(OUT)
+    assert coil_writes(server)[-1] == (0, [True, False, False, False, False, True])
+    d.shutdown()
+
+
+def test_half_open_plc_is_left_after_a_bounded_number_of_timeouts(plc):
+    server = plc(lambda req: [])  # accepts, never answers
+    d, _ = device_for(server)
+    d.activate()
+    images = cycles(d, 2.0, OUT)
+    assert not any(i.ok for i in images)
+    assert "no reply within 20 ms" in images[0].fault
+    assert any(f"{MAX_TIMEOUTS} timeouts in a row: connection closed" in (i.fault or "")
+               for i in images)
+    # reconnected again and again, the gaps growing to the cap (20, 40, 80, 160 ms) plus the
+    # timeouts before each close
+    assert server.connections >= 4
+    gaps = [b - a for a, b in zip(server.connected_at, server.connected_at[1:], strict=False)]
+    assert max(gaps) > 2 * min(gaps)
+    d.shutdown()
+
+
+def test_backoff_grows_against_garbage_and_resets_only_after_a_good_read(plc):
+    state = {"garbage": True}
+
+    def script(req):
+        return [b"\xff" * 12] if state["garbage"] else [good_reply(req)]
+
+    server = plc(script)
+    d, _ = device_for(server)
+    d.activate()
+    cycles(d, 1.5)
+    garbage_connections = server.connections
+    # doubling from 20 ms to 160 ms, each attempt also waiting out its timeouts: far from one a
+    # cycle (30 in 1.5 s)
+    assert 3 <= garbage_connections <= 12, server.connected_at
+    assert d.backoff.delay_s == pytest.approx(0.16)
+    state["garbage"] = False
+    images = cycles(d, 0.6)
+    assert images[-1].ok
+    assert d.backoff.delay_s == pytest.approx(0.02)  # reset by the good read
+
+
+def test_a_plc_that_hangs_up_after_every_reply_is_not_hammered(plc):
+    server = plc(lambda req: [good_reply(req), CLOSE])
+    d, _ = device_for(server)
+    d.activate()  # the check of the map meets the hang-up: a fault, not an exception
+    images = cycles(d, 1.5)
+    assert not any(i.ok for i in images)
+    assert any("connection closed by the server" in (i.fault or "") for i in images)
+    # no read ever completes, so the delay is never reset: 20, 40, 80, 160, 160 ... ms
+    assert server.connections <= 12, server.connected_at
+    d.shutdown()
+
+
+def test_garbage_and_bad_frames_before_good_replies_are_counted_and_ride_through(plc):
+    def script(req):
+        bad = [b"\x13\x37\x00\x09garbage!"]
+        if req.index % 3 == 1:
+            other = good_reply(req)
+            bad = [other[:6] + bytes([9]) + other[7:]]  # from unit 9
+        return [*bad, good_reply(req, registers={0: 777})]
+
+    server = plc(script)
+    d, _ = device_for(server)
+    d.activate()
+    images = cycles(d, 0.5)
+    assert all(i.ok for i in images), [i.fault for i in images if not i.ok]
+    assert images[-1].words["x_position"] == 777
+    assert d.client.rejected["garbage bytes"] > 0 and d.client.rejected["wrong unit id"] > 0
+    d.shutdown()
+
+
+@pytest.mark.parametrize(("area", "function", "address"), [
+    ("discrete_inputs", 2, "0..15"), ("input_registers", 4, "0..1"),
+    ("holding_registers", 3, "0..9"), ("coils", 1, "0..5")])
+def test_exception_2_at_the_first_connect_is_a_profile_error_naming_area_and_address(
+        plc, area, function, address):
+    server = plc(lambda req: [exception_reply(req, 2) if req.function == function
+                              else good_reply(req)])
+    d, _ = device_for(server)
+    with pytest.raises(DeviceConfigurationError, match=rf"io\.{area} \(addresses {address}\): "
+                       r".*exception 2 \(illegal data address\); the profile's map does not "
+                       r"fit this PLC"):
+        d.activate()
+
+
+def test_exception_3_later_is_a_device_fault(plc):
+    state = {"refuse": False}
+    server = plc(lambda req: [exception_reply(req, 3) if state["refuse"] and req.function == 4
+                              else good_reply(req)])
+    d, _ = device_for(server)
+    d.activate()
+    assert d.read().ok
+    state["refuse"] = True
+    image = d.read()
+    assert not image.ok and "exception 3 (illegal data value)" in image.fault
+    d.shutdown()
+
+
+def test_busy_is_asked_again_within_the_budget(plc):
+    def script(req):
+        return [exception_reply(req, 6) if req.function == 4 and req.index % 3 else
+                good_reply(req)]
+
+    server = plc(script)
+    d, _ = device_for(server)
+    d.activate()
+    image = d.read()
+    assert image.ok, image.fault
+    assert d.busy_retries >= 1
+
+
+def test_busy_beyond_the_budget_is_a_fault(plc):
+    server = plc(lambda req: [exception_reply(req, 6) if req.function == 4 else good_reply(req)])
+    d, _ = device_for(server)
+    d.activate()
+    t0 = time.monotonic()
+    image = d.read()
+    assert not image.ok and "exception 6 (server device busy)" in image.fault
+    assert d.busy_retries >= 1
+    assert time.monotonic() - t0 < 1.0  # it gave up (the budget is 22.5 ms a call)
+    assert d.client.connected  # busy is an answer: the connection is fine
+    d.shutdown()
+
+
+@pytest.mark.parametrize(("code", "name"), [(4, "server device failure"),
+                                             (11, "gateway target device failed to respond")])
+def test_failure_codes_are_device_faults_and_keep_the_connection(plc, code, name):
+    state = {"fail": False}
+    server = plc(lambda req: [exception_reply(req, code) if state["fail"] else good_reply(req)])
+    d, _ = device_for(server)
+    d.activate()
+    state["fail"] = True
+    image = d.read()
+    assert not image.ok and f"exception {code} ({name})" in image.fault
+    assert d.client.connected and server.connections == 1
+    d.shutdown()
+
+
+def test_deactivate_writes_the_safe_state_with_the_magnet_as_it_was(plc):
+    server = plc(lambda req: [good_reply(req)])
+    d, _ = device_for(server)
+    d.activate()
+    d.read()
+    d.write(OUT)  # x moving, workpiece held
+    d.deactivate()
+    address, bits = coil_writes(server)[-1]
+    assert address == 0 and bits == [False, False, False, False, False, True]
+    d.shutdown()
+
+
+def test_a_magnet_never_commanded_is_not_touched_at_deactivate(plc):
+    server = plc(lambda req: [good_reply(req)])
+    d, p = device_for(server)
+    d.activate()
+    d.deactivate()
+    writes = coil_writes(server)
+    assert writes == [(0, [False] * len(FORCED_OFF))]
+    assert p.io.coils[MAGNET] not in range(0, len(FORCED_OFF))
+
+
+def test_safe_state_over_a_fresh_connection_when_the_old_one_is_gone(plc):
+    server = plc(lambda req: [good_reply(req)])
+    d, _ = device_for(server)
+    d.activate()
+    d.write(OUT)
+    d.client.close()  # the link dropped just before the stop
+    d.shutdown()
+    assert coil_writes(server)[-1] == (0, [False, False, False, False, False, True])
+    assert d.safe_write_error is None
