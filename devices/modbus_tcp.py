@@ -175,7 +175,7 @@ class ReplyFinder:
         if len(self.buffer) < at + MBAP.size:
             return True
         _, pid, field, _ = MBAP.unpack_from(self.buffer, at)
-        return pid == 0 and 2 <= field <= MAX_ADU - 6
+        return bool(pid == 0 and 2 <= field <= MAX_ADU - 6)
 
     def _frame_at_front(self, limit: int) -> int:
         """The size of a whole frame at the front of the buffer within ``limit``, or 0."""

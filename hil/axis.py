@@ -4,6 +4,14 @@ A closed-centre valve can only push, pull or hold, and the trapped air carries t
 after the valve closes. So the controller closes the valve early, when the stopping distance it
 predicts (speed * ``stop_time_s``) would take the piston to the target, and corrects what is left
 with short pulses once the axis stands still. Everything counts in cycles: no clock.
+
+A standing axis is judged by the mean of its settle window (``AxisTracker.position``), not by
+the last reading: with single readings, transducer noise (0.3 mm, 1 sigma) around the edge of
+the band made the command flicker on and off every cycle, too short for the valve's switching
+time (20 ms) to open it, and the state timed out just outside the band (seen over CAN). The
+mean of 15 readings has a noise of 0.08 mm, and the axis does not move while it stands; a small
+hysteresis (a standing axis starts a correction only beyond ``band + hysteresis``) keeps even a
+mean that sits on the edge from toggling the valve.
 """
 
 from __future__ import annotations
@@ -47,6 +55,14 @@ class AxisTracker:
         return num / den / self.period_s
 
     @property
+    def position(self) -> float:
+        """The mean of the settle window once the axis stands still, else the last reading."""
+        if not self.settled:
+            return self.history[-1]
+        recent = list(self.history)[-self.settle_cycles:]
+        return sum(recent) / len(recent)
+
+    @property
     def settled(self) -> bool:
         if len(self.history) < self.settle_cycles:
             return False
@@ -55,10 +71,11 @@ class AxisTracker:
 
 
 def valve_command(target_mm: float, position_mm: float, speed_mm_s: float, band_mm: float,
-                  stop_time_s: float) -> int:
-    """+1 extend, -1 retract, 0 centre, for one axis this cycle."""
+                  stop_time_s: float, holding: bool = False, hysteresis_mm: float = 0.0) -> int:
+    """+1 extend, -1 retract, 0 centre, for one axis this cycle. ``holding``: the valve was
+    centred last cycle (a correction then needs ``band + hysteresis``)."""
     error = target_mm - position_mm
-    if abs(error) <= band_mm:
+    if abs(error) <= band_mm + (hysteresis_mm if holding else 0.0):
         return 0
     direction = 1 if error > 0 else -1
     coast = speed_mm_s * stop_time_s  # where the piston would stop if the valve closed now

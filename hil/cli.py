@@ -24,6 +24,7 @@ COMMANDS = {
     "run": ("hil.run_cmd", "run the bridge: demonstration, learning, imitation"),
     "replay": ("hil.replay_cmd", "re-run the program on a journal and confirm identical outputs"),
     "watch": ("hil.watch_cmd", "subscribe to a station's telemetry and show the live values"),
+    "router": ("hil.router_cmd", "a Zenoh router for bridges and watchers on 127.0.0.1"),
     "cascade": ("hil.cascade_cmd", "step a cascade of cells through patterns, print CSV"),
     "paper": ("tools.paper", "reproduce the paper's tables and figures"),
     "bench": ("tools.bench", "benchmarks that print measured figures"),

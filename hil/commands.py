@@ -81,7 +81,7 @@ def parse(payload: bytes | str, lengths: Mapping[str, float], *,
     """One command from the network (or, ``internal``, from the journal)."""
     raw = payload.encode() if isinstance(payload, str) else bytes(payload)
     if len(raw) > MAX_COMMAND_BYTES:
-        raise CommandError(f"{quote(raw)}: {len(raw)} bytes, longer than the "
+        raise CommandError(f"{len(raw)} bytes starting {raw[:8].hex(' ')}: longer than the "
                            f"{MAX_COMMAND_BYTES} a command may have")
     try:
         text = raw.decode("utf-8").strip()

@@ -8,8 +8,8 @@ station's configuration cannot carry it), a JSON object::
 - ``stage``: read, step, write, journal or publish (the stages of ``hil.runtime``);
 - ``action``: ``raise`` (an ``InjectedFault``) or ``hang`` (sleep ``seconds`` on the real clock,
   as a program caught in a loop or a blocked call would);
-- it fires once, in the first cycle at least ``after_s`` of run time in (and, with ``phase``,
-  in that phase).
+- it fires once, in the first cycle at least ``after_s`` of run time in or, with ``phase``,
+  ``after_s`` into that phase.
 """
 
 from __future__ import annotations
@@ -38,11 +38,17 @@ class Injection:
     phase: str | None = None
     seconds: float = 1.0
     fired: bool = False
+    _since: float | None = None
 
     def at(self, stage: str, t_s: float, phase: str) -> None:
         """Called at the start of every stage; fires once when due."""
-        if (self.fired or stage != self.stage or t_s < self.after_s
-                or (self.phase is not None and phase != self.phase)):
+        if self.phase is not None:
+            if phase != self.phase:
+                self._since = None
+                return
+            if self._since is None:
+                self._since = t_s
+        if self.fired or stage != self.stage or t_s - (self._since or 0.0) < self.after_s:
             return
         self.fired = True
         if self.action == "raise":

@@ -138,6 +138,8 @@ class Program:
                          for a in AXES}
         settle = max(1, round(self.cfg.settle_s / self.period))
         self.trackers = {a: AxisTracker(self.period, settle) for a in AXES}
+        self._commands = dict.fromkeys(AXES, 0)
+        """The valve command of each axis in the last positioning cycle."""
         self.positions: dict[str, Position | None] = dict.fromkeys(AXES)
         self.plan: deque[Phase] = deque([Phase.HOME, Phase.UNLEARN])
         if self.cfg.demonstration == "teleoperation":
@@ -506,8 +508,10 @@ class Program:
         arrived = True
         for k, a in enumerate(AXES):
             tracker = self.trackers[a]
-            command = valve_command(self._target[k], self._mm(a), tracker.speed,
-                                    cfg.band_mm, cfg.stop_time_s)
+            command = valve_command(self._target[k], tracker.position, tracker.speed,
+                                    cfg.band_mm, cfg.stop_time_s, self._commands[a] == 0,
+                                    cfg.band_hysteresis_mm)
+            self._commands[a] = command
             self._valves(bits, a, command)
             arrived = arrived and command == 0 and tracker.settled
         return arrived

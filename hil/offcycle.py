@@ -4,7 +4,9 @@ The cycle only appends to a bounded deque (``submit``: no lock, no wake-up mid-c
 ``wake`` when its own work is done, so the worker holds the GIL while the cycle sleeps towards
 its next deadline rather than at it. A full deque refuses the item and counts it; what to do
 about that is the caller's (telemetry state samples may go, journal records are counted as lost
-and the gap is written down).
+and the gap is written down). Items submitted as ``important`` may use a reserve beyond the
+capacity, so a flood of ordinary items (state samples of a virtual run, faster than real time)
+cannot push out the few that must arrive (events, the summary).
 
 Measured before this existed: the journal's flush on the cycle thread took 12.4 ms once in a
 6864-cycle virtual run, longer than the 10 ms period.
@@ -25,9 +27,12 @@ cycle, e.g. by another thread, are not stranded)."""
 
 class OffCycleWorker(Generic[T]):
     def __init__(self, name: str, handle: Callable[[T], None], capacity: int,
-                 on_error: Callable[[T, Exception], None] | None = None) -> None:
+                 on_error: Callable[[T, Exception], None] | None = None,
+                 reserve: int = 0) -> None:
         self.handle = handle
         self.capacity = capacity
+        self.reserve = reserve
+        self.important_dropped = 0
         self.on_error = on_error
         self.dropped = 0
         self.done = 0
@@ -38,10 +43,11 @@ class OffCycleWorker(Generic[T]):
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._thread.start()
 
-    def submit(self, item: T) -> bool:
+    def submit(self, item: T, important: bool = False) -> bool:
         """Queue one item; never blocks. False (and counted) when the queue is full."""
-        if len(self._queue) >= self.capacity:
+        if len(self._queue) >= self.capacity + (self.reserve if important else 0):
             self.dropped += 1
+            self.important_dropped += important
             return False
         self._queue.append(item)
         return True

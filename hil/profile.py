@@ -134,6 +134,7 @@ class LfdConfig:
     trajectory: tuple[str, str]
     imitation: str
     band_mm: float
+    band_hysteresis_mm: float
     stop_time_s: float
     settle_s: float
     move_timeout_s: float
@@ -476,6 +477,7 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
         trajectory=(trajectory[0], trajectory[1]),
         imitation=lt.string("imitation", "replay", choices=("replay", "closed_loop")),
         band_mm=lt.number("band_mm", 2.0, low=0, low_open=True),
+        band_hysteresis_mm=lt.number("band_hysteresis_mm", 0.5, low=0, high=50),
         stop_time_s=lt.number("stop_time_ms", 60, low=0) / 1000,
         settle_s=lt.number("settle_ms", 150, low=0) / 1000,
         move_timeout_s=lt.number("move_timeout_ms", 4000, low=1) / 1000,

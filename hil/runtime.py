@@ -283,6 +283,7 @@ class Runtime:
         if self.telemetry is not None:
             report["telemetry_dropped"] = self.telemetry.dropped
             report["telemetry_published"] = self.telemetry.published
+            report["telemetry_events_lost"] = self.telemetry.events_lost
         if self.journal is not None:
             report["journal_lost"] = self.journal.dropped
         report["commands_rejected"] = self.rejected

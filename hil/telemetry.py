@@ -43,7 +43,12 @@ from hil.profile import TelemetryConfig
 
 Encoder = Callable[[Any], dict[str, Any]]
 KINDS = ("state", "stats", "event", "summary")
+RESERVE = 65536
+"""Room beyond ``telemetry.queue`` for events, stats and the summary (never pushed out by
+state samples)."""
 CONFIRM_TIMEOUT_S = 2.0
+LINK_CHECK_S = 0.5
+"""How often the publisher asks whether it still reaches a router (with ``connect`` set)."""
 LINGER_S = 0.2
 """An embedded router cannot ask anyone to confirm: it gives its links this long to send."""
 
@@ -89,6 +94,10 @@ class Telemetry:
         self.endpoints = listening_locators(self.session, config.mode) if listen else []
         self.published = 0
         self.put_errors = 0
+        self.unrouted = 0
+        """Samples put while no router was connected (``connect`` set): lost for everyone."""
+        self._linked = True
+        self._link_checked = 0.0
         self.confirmed_s: float | None = None
         """How long the delivery confirmation at ``close`` took; None if there was none."""
         self._seq: dict[str, int] = {}
@@ -117,12 +126,19 @@ class Telemetry:
             f"{self.prefix}/command", lambda s: inbox.offer(s.payload.to_bytes()))
             if inbox is not None else None)
         self._worker: OffCycleWorker[tuple[str, int, Any, Encoder | None]] = OffCycleWorker(
-            "telemetry", self._put, config.queue)
+            "telemetry", self._put, config.queue, reserve=RESERVE)
         self.closed = False
 
     @property
+    def events_lost(self) -> int:
+        """Events, stats or summaries that did not leave (the reserve was full)."""
+        return self._worker.important_dropped
+
+    @property
     def dropped(self) -> int:
-        return self._worker.dropped + self.put_errors
+        """Samples that did not leave: the queue was full, the put failed, or no router was
+        there to take them."""
+        return self._worker.dropped + self.put_errors + self.unrouted
 
     def publish(self, kind: str, payload: Any, encode: Encoder | None = None) -> None:
         """Queue one sample; never blocks; any thread.
@@ -134,7 +150,7 @@ class Telemetry:
         with self._lock:
             seq = self._seq.get(kind, 0)
             self._seq[kind] = seq + 1
-            self._worker.submit((kind, seq, payload, encode))
+            self._worker.submit((kind, seq, payload, encode), important=kind != "state")
 
     def flush(self) -> None:
         """Let the publisher thread send what is queued (call when the cycle's work is done)."""
@@ -149,6 +165,19 @@ class Telemetry:
             self.published += 1
         except zenoh.ZError:
             self.put_errors += 1
+        if not self._router_linked():
+            self.unrouted += 1
+
+    def _router_linked(self) -> bool:
+        """Whether a router is connected now (checked every ``LINK_CHECK_S``); always True
+        for an embedded router, which is where subscribers connect."""
+        if not self.config.connect:
+            return True
+        now = time.monotonic()
+        if now - self._link_checked > LINK_CHECK_S:
+            self._link_checked = now
+            self._linked = bool(list(self.session.info.routers_zid()))
+        return self._linked
 
     def _confirm_delivery(self) -> None:
         """A query through the connected router, after the last put (see the module doc)."""
@@ -172,4 +201,11 @@ class Telemetry:
             self._commands.undeclare()
         self._worker.close(timeout_s)
         self._confirm_delivery()
+        import os
+        import sys
+        if os.environ.get("HIL_DEBUG_TELEMETRY"):
+            print(f"DEBUG confirm {self.confirmed_s} published {self.published} dropped "
+                  f"{self.dropped} unrouted {self.unrouted} errors {self.put_errors} "
+                  f"worker {self._worker.done} failed {self._worker.failed} lost "
+                  f"{self.events_lost}", file=sys.stderr)
         self.session.close()

@@ -68,8 +68,15 @@ def eq8_history(first_row, patterns, lf=1.0):
 
 
 def workpiece_bound_mm(p) -> float:
-    """Per axis: the program takes a state as reached when the transducer reading is within
-    band_mm of the target; the reading is the true position plus noise (Gaussian, noise_mm
-    sigma: beyond 4 sigma about once in 16,000 readings). So the true position, which the
-    station reports as the workpiece's, is within band + 4 sigma of the target."""
-    return p.lfd.band_mm + 4 * max(p.plant.x.noise_mm, p.plant.y.noise_mm)
+    """Per axis: the program takes a state as reached when the mean of the settle window
+    (settle_ms of readings) is within band_mm of the target, or within band + hysteresis for
+    an axis already standing; a reading is the true position plus Gaussian noise (noise_mm
+    sigma), so the mean is within 4 sigma / sqrt(n) of the true position but for about once in
+    16,000. The true position, which the station reports as the workpiece's, is then within
+    band + hysteresis + 4 sigma / sqrt(n) of the target: 4.81 mm for the default profile. The
+    bound kept here is the looser band + 4 sigma of a single reading (5.2 mm), which also
+    leaves room for the creep of a pneumatic axis after it stopped."""
+    sigma = max(p.plant.x.noise_mm, p.plant.y.noise_mm)
+    n = max(1, round(p.lfd.settle_s / p.cycle.period_s))
+    assert p.lfd.band_hysteresis_mm + 4 * sigma / n ** 0.5 <= 4 * sigma
+    return p.lfd.band_mm + 4 * sigma

@@ -43,7 +43,7 @@ def test_good_commands(payload, command):
     (b"resume now", "'resume now': unknown command"),
     (b"\xff\xfe", "2 bytes ff fe: not UTF-8 text"),
     (b"stop\x00", "'stop\\x00': contains control characters"),
-    (b"x" * 10240, "10240 bytes, longer than the 256 a command may have"),
+    (b"x" * 10240, "10240 bytes starting 78 78 78 78 78 78 78 78: longer than the 256"),
 ])
 def test_bad_commands_are_named(payload, why):
     with pytest.raises(CommandError) as info:

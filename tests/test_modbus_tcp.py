@@ -159,7 +159,7 @@ def test_late_replies_are_skipped_over_the_wire(plc):
 
 def test_silence_is_a_timeout_that_keeps_the_connection(plc):
     c = client_for(plc(lambda req: []), timeout=0.05)
-    with pytest.raises(DeviceTimeoutError, match="no reply within 50 ms$"):
+    with pytest.raises(DeviceTimeoutError, match=r"no reply within 50 ms$"):
         c.read_bits(2, 0, 8)
     assert c.connected  # a late reply would be skipped by its transaction id
     c.close()

@@ -71,7 +71,7 @@ def coil_writes(server):
 
 def test_a_good_plc_gives_the_image_and_takes_the_outputs(plc):
     server = plc(lambda req: [good_reply(req, bits={8: True}, registers={0: 1234})])
-    d, p = device_for(server)
+    d, _p = device_for(server)
     d.activate()
     image = d.read()
     assert image.ok and image.bits["x_at_min"] and image.words["x_position"] == 1234

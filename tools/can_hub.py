@@ -5,7 +5,16 @@ with ``< hi >``; ``< open CHANNEL >`` and ``< rawmode >`` are each answered with
 (python-can compares the whole first reply), and from then on every ``< send ID DLC B0 .. >``
 a client writes is relayed to every other client on the same channel as
 ``< frame ID SECS.USECS HEXDATA >``, like frames on one bus. A test may inject an error frame
-with ``< inject-error ID >`` (hub-only); it reaches the other clients as ``< error ID SECS >``.
+with ``< inject-error ID >`` (hub-only, and only when the hub was started with
+``--allow-error-injection``); it reaches the other clients as ``< error ID SECS >``.
+
+What the hub refuses, as a CAN controller would never put it on a bus: an id that is neither
+3 hex digits up to 7FF (standard) nor 8 up to 1FFFFFFF (extended), a DLC above 8 or one that
+disagrees with the data, a byte that is not two hex digits, a line longer than ``MAX_LINE``, a
+command it does not know (each counted in ``rejected``; the sender is told nothing). A client
+that does not read: its unsent frames are capped at ``MAX_PENDING_BYTES`` (further frames to it
+are dropped and counted in ``dropped``), and after ``SLOW_CLIENT_S`` over the cap it is
+disconnected.
 
 Against a real socketcand daemon: only raw mode (no BCM, no ``< filter >``, no isotp or
 control mode), no CAN FD, no bit timing or bus state of a real controller (error frames only
@@ -22,10 +31,30 @@ import asyncio
 import contextlib
 import time
 
+from hil.errors import UserError
 from tools import serving
 
 GRACE_S = 0.05
 MAX_LINE = 256
+MAX_PENDING_BYTES = 256 * 1024
+"""About 5000 frames: 2.5 s of the station's traffic."""
+SLOW_CLIENT_S = 2.0
+STANDARD_ID_MAX, EXTENDED_ID_MAX = 0x7FF, 0x1FFFFFFF
+CAN_ERR_FLAG = 0x20000000
+
+
+def valid_id(text: str) -> bool:
+    """A standard (3 hex digits, up to 7FF) or extended (8, up to 1FFFFFFF) CAN id."""
+    if len(text) not in (3, 8) or not all(c in "0123456789abcdefABCDEF" for c in text):
+        return False
+    return int(text, 16) <= (STANDARD_ID_MAX if len(text) == 3 else EXTENDED_ID_MAX)
+
+
+def valid_error_id(text: str) -> bool:
+    """An error frame's id: 8 hex digits, the error classes with SocketCAN's error flag
+    (0x20000000) allowed."""
+    return (len(text) == 8 and all(c in "0123456789abcdefABCDEF" for c in text)
+            and int(text, 16) <= (CAN_ERR_FLAG | EXTENDED_ID_MAX))
 
 
 class Client:
@@ -35,22 +64,42 @@ class Client:
         self.raw = False
         self.ready_at = 0.0
         self.pending: list[bytes] = []
+        self.dropped = 0
+        self.over_since: float | None = None
 
-    def deliver(self, line: bytes) -> None:
-        if time.monotonic() < self.ready_at:
+    def backlog(self) -> int:
+        return self.writer.transport.get_write_buffer_size() + sum(map(len, self.pending))
+
+    def deliver(self, line: bytes) -> bool:
+        """Queue one line to this client; False if it was dropped (the client is not
+        reading)."""
+        now = time.monotonic()
+        if self.backlog() > MAX_PENDING_BYTES:
+            self.dropped += 1
+            if self.over_since is None:
+                self.over_since = now
+            elif now - self.over_since > SLOW_CLIENT_S:
+                self.writer.close()  # it has not read for seconds: let it go
+            return False
+        self.over_since = None
+        if now < self.ready_at:
             self.pending.append(line)
-            return
+            return True
         if self.pending:
             self.writer.write(b"".join(self.pending))
             self.pending.clear()
         self.writer.write(line)
+        return True
 
 
 class Hub:
-    def __init__(self) -> None:
+    def __init__(self, allow_error_injection: bool = False) -> None:
         self.clients: set[Client] = set()
+        self.allow_error_injection = allow_error_injection
         self.relayed = 0
         self.rejected = 0
+        self.reasons: dict[str, int] = {}
+        self.dropped = 0
 
     async def serve_client(self, reader: asyncio.StreamReader,
                            writer: asyncio.StreamWriter) -> None:
@@ -71,8 +120,9 @@ class Hub:
                         self.handle(client, message[start + 1:].decode("ascii", "replace"))
                 if len(buffer) > MAX_LINE:
                     buffer = b""
-                    self.rejected += 1
-                await writer.drain()
+                    self.reject(client, "line too long")
+                if writer.transport.get_write_buffer_size() <= MAX_PENDING_BYTES:
+                    await writer.drain()
         except (ConnectionError, asyncio.IncompleteReadError, asyncio.CancelledError):
             return  # the client left, or the hub is shutting down
         finally:
@@ -93,35 +143,48 @@ class Hub:
             client.writer.write(b"< ok >")
         elif command == "send" and client.raw:
             self.relay_frame(client, words[1:])
-        elif command == "inject-error" and len(words) == 2 and client.channel is not None:
-            self.broadcast(client, f"< error {words[1]} {time.time():.6f} >".encode())
+        elif command == "inject-error" and client.channel is not None:
+            if not self.allow_error_injection:
+                self.reject(client, "error injection is off")
+            elif len(words) == 2 and valid_error_id(words[1]):
+                self.broadcast(client, f"< error {words[1]} {time.time():.6f} >".encode())
+            else:
+                self.reject(client, "bad error id")
         else:
-            self.rejected += 1
-            client.writer.write(b"< error unknown command >")
+            self.reject(client, "unknown command")
+
+    def reject(self, client: Client, why: str) -> None:
+        """Count a refused line. The sender is told nothing: python-can's client reads any
+        ``< error ... >`` as an error frame on the bus, which this is not."""
+        self.rejected += 1
+        self.reasons[why] = self.reasons.get(why, 0) + 1
 
     def relay_frame(self, sender: Client, fields: list[str]) -> None:
-        try:
-            ident, dlc = fields[0], int(fields[1], 16)
-            data = bytes(int(b, 16) for b in fields[2:2 + dlc])
-            int(ident, 16)
-        except (IndexError, ValueError):
-            self.rejected += 1
+        if len(fields) < 2 or not valid_id(fields[0]) or len(fields[1]) != 1 or \
+                not fields[1].isdigit():
+            self.reject(sender, "bad frame id or dlc")
             return
-        if len(data) != dlc or dlc > 8 or len(ident) not in (3, 8):
-            self.rejected += 1
+        ident, dlc = fields[0], int(fields[1])
+        hexbytes = fields[2:]
+        if dlc > 8 or len(hexbytes) != dlc or not all(
+                1 <= len(b) <= 2 and all(c in "0123456789abcdefABCDEF" for c in b)
+                for b in hexbytes):
+            self.reject(sender, "bad frame data")
             return
+        data = bytes(int(b, 16) for b in hexbytes)
         self.broadcast(sender, f"< frame {ident} {time.time():.6f} {data.hex().upper()} >"
                        .encode())
 
     def broadcast(self, sender: Client, line: bytes) -> None:
         for other in self.clients:
-            if other is not sender and other.raw and other.channel == sender.channel:
-                other.deliver(line)
+            if other is not sender and other.raw and other.channel == sender.channel \
+                    and not other.deliver(line):
+                self.dropped += 1
         self.relayed += 1
 
 
-async def serve(port: int, announce: bool = True) -> None:
-    hub = Hub()
+async def serve(port: int, announce: bool = True, allow_error_injection: bool = False) -> None:
+    hub = Hub(allow_error_injection)
     server = await asyncio.start_server(hub.serve_client, "127.0.0.1", port)
     if announce:
         serving.announce(server.sockets[0].getsockname()[1])
@@ -139,8 +202,16 @@ async def serve(port: int, announce: bool = True) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=0,
                         help="TCP port on 127.0.0.1 (default 0: the OS chooses)")
+    parser.add_argument("--allow-error-injection", action="store_true",
+                        help="accept < inject-error ID > from clients (test benches only)")
 
 
 def run(args: argparse.Namespace) -> int:
-    asyncio.run(serve(args.port))
+    if not 0 <= args.port <= 65535:
+        raise UserError(f"--port {args.port}: not a TCP port")
+    try:
+        asyncio.run(serve(args.port, allow_error_injection=args.allow_error_injection))
+    except OSError as exc:
+        raise UserError(f"cannot listen on 127.0.0.1:{args.port}: {exc.strerror or exc}"
+                        ) from None
     return 0

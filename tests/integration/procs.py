@@ -15,6 +15,7 @@ from pathlib import Path
 
 import zenoh
 
+from hil import journal
 from hil.telemetry import session_config
 
 HIL = [sys.executable, "-m", "hil.cli"]
@@ -23,11 +24,15 @@ HIL = [sys.executable, "-m", "hil.cli"]
 class Process:
     """A child process whose stdout lines are collected by a thread, with bounded waits."""
 
-    def __init__(self, args: list[str], name: str, log: Path | None = None) -> None:
+    def __init__(self, args: list[str], name: str, log: Path | None = None,
+                 env: dict[str, str] | None = None) -> None:
         self.name = name
+        # HIL_PARENT_PID: the process dies with the test process, even a killed one
         self.popen = subprocess.Popen([*HIL, *args], stdout=subprocess.PIPE,
                                       stderr=subprocess.STDOUT, text=True, bufsize=1,
-                                      start_new_session=True)
+                                      start_new_session=True, env={
+                                          **os.environ, **(env or {}),
+                                          "HIL_PARENT_PID": str(os.getpid())})
         self.lines: list[str] = []
         self._new: queue.Queue[str] = queue.Queue()
         self._log = log.open("w") if log else None
@@ -140,5 +145,6 @@ class Events:
 
 
 def read_journal(path: Path) -> tuple[dict, list[dict]]:
-    lines = path.read_text().splitlines()
-    return json.loads(lines[0]), [json.loads(line) for line in lines[1:]]
+    """The header and every cycle record (checked by the journal's own reader)."""
+    header, records, _ = journal.read(path)
+    return header, list(records)

@@ -10,6 +10,7 @@ import pytest
 from lfd_helpers import eq8_history, workpiece_bound_mm
 
 from hil import profile
+from hil.journal import seal, unseal
 from integration.procs import HIL, Events, Process, read_journal, telemetry_endpoint
 
 RUN_TIMEOUT_S = 240
@@ -115,12 +116,13 @@ def test_journal_replays_bit_for_bit(run):
 
 
 def test_replay_catches_a_changed_output(run, tmp_path):
+    """A good record (sealed again) whose outputs the program does not compute."""
     journal = run["out"] / "journal.jsonl"
     lines = journal.read_text().splitlines()
     k = len(lines) // 2
-    record = json.loads(lines[k])
+    record = unseal(lines[k])
     record["out"]["bits"]["x_extend"] = not record["out"]["bits"]["x_extend"]
-    lines[k] = json.dumps(record)
+    lines[k] = seal(record)
     tampered = tmp_path / "tampered.jsonl"
     tampered.write_text("\n".join(lines) + "\n")
     r = subprocess.run([*HIL, "replay", str(tampered)], capture_output=True, text=True,

@@ -12,7 +12,7 @@ from integration.procs import Process
 
 @pytest.fixture(scope="module")
 def hub():
-    p = Process(["can-hub", "--port", "0"], "hub")
+    p = Process(["can-hub", "--port", "0", "--allow-error-injection"], "hub")
     port = int(p.wait_for(r"listening on 127\.0\.0\.1:(\d+)", 20).group(1))
     yield port
     p.stop()
@@ -85,7 +85,9 @@ def test_injected_error_frame_and_garbage(hub):
         assert raw.recv(64) == b"< ok >"
         raw.sendall(b"< rawmode >")
         assert raw.recv(64) == b"< ok >"
-        raw.sendall(b"< send XYZ 2 1 2 >< send 123 9 0 0 0 0 0 0 0 0 0 >")  # both rejected
+        # none of these could come from a CAN controller: all refused, none relayed
+        raw.sendall(b"< send XYZ 2 1 2 >< send 123 9 0 0 0 0 0 0 0 0 0 >< send -12 1 0 >"
+                    b"< send FFFFFFFF 1 0 >< send 800 1 0 >< send 7FF 2 1 >< send 7FF 1 100 >")
         raw.sendall(b"< inject-error 20000040 >")
         m = drain(listener, 1)[0]
         assert m.is_error_frame and m.arbitration_id & 0x40

@@ -1,36 +1,117 @@
-"""Telemetry into an existing Zenoh router: ``--connect`` and ``--station``."""
+"""Telemetry into an existing Zenoh router (``hil router`` in its own process): every summary
+arrives before the bridge exits, and a router killed mid-run costs counted samples only."""
 
 import json
+import re
 import subprocess
 import threading
+import time
 
 import zenoh
 
 from hil.telemetry import listening_locators, session_config
-from integration.procs import HIL
+from integration.procs import HIL, Process
+
+SIMULATED = ["--set", 'lfd.demonstration="simulation"']
 
 
-def test_run_publishes_to_an_existing_router(tmp_path):
+class Watcher:
+    """A client of the router collecting every sample of hil/<station>/**."""
+
+    def __init__(self, endpoint, station):
+        self.session = zenoh.open(session_config("client", [], [endpoint]))
+        self.received = []
+        self._lock = threading.Lock()
+        self._sub = self.session.declare_subscriber(f"hil/{station}/**", self._on)
+
+    def _on(self, sample):
+        with self._lock:
+            self.received.append((str(sample.key_expr), json.loads(sample.payload.to_string())))
+
+    def of(self, kind):
+        with self._lock:
+            return [m for k, m in self.received if k.endswith("/" + kind)]
+
+    def close(self):
+        self._sub.undeclare()
+        self.session.close()
+
+
+def start_router(listen="tcp/127.0.0.1:0"):
+    router = Process(["router", "--listen", listen], "router")
+    return router, router.wait_for(r"router on (tcp/127\.0\.0\.1:\d+)", 30).group(1)
+
+
+def test_every_summary_reaches_the_router_before_the_bridge_exits(tmp_path):
+    """The router's own subscriber is looked at the moment each bridge has exited, with no
+    grace period: the bridge confirmed delivery to the router before it went (twenty runs);
+    a watcher one hop further gets each summary too."""
     router = zenoh.open(session_config("router", ["tcp/127.0.0.1:0"], []))
-    received = []
-    lock = threading.Lock()
+    at_router, lock = [], threading.Lock()
 
     def on_sample(sample):
         with lock:
-            received.append((str(sample.key_expr), json.loads(sample.payload.to_string())))
+            at_router.append((str(sample.key_expr), json.loads(sample.payload.to_string())))
 
+    sub = router.declare_subscriber("hil/**", on_sample)
+    endpoint = listening_locators(router, "router")[0]
+    watcher = Watcher(endpoint, "*")
     try:
-        endpoint = listening_locators(router, "router")[0]
-        sub = router.declare_subscriber("hil/bench-7/**", on_sample)
-        r = subprocess.run([*HIL, "run", "--virtual", "--no-plots", "--quiet",
-                            "--set", 'lfd.demonstration="simulation"', "--station", "bench-7",
-                            "--connect", endpoint, "--out", str(tmp_path)],
-                           capture_output=True, text=True, timeout=120)
-        assert r.returncode == 0, r.stdout + r.stderr
-        sub.undeclare()
+        for k in range(20):
+            r = subprocess.run([*HIL, "run", "--virtual", "--no-plots", "--quiet", *SIMULATED,
+                                "--station", f"bench-{k}", "--connect", endpoint,
+                                "--out", str(tmp_path / str(k))],
+                               capture_output=True, text=True, timeout=120)
+            with lock:  # at once
+                got = {key for key, _ in at_router if key.startswith(f"hil/bench-{k}/")}
+                summaries = [m for key, m in at_router if key == f"hil/bench-{k}/summary"]
+            assert r.returncode == 0, r.stdout + r.stderr
+            assert len(summaries) == 1 and summaries[0]["phase"] == "DONE", f"run {k}: {got}"
+            assert {f"hil/bench-{k}/{kind}" for kind in ("event", "state", "stats")} <= got
+        deadline = time.monotonic() + 10
+        while len(watcher.of("summary")) < 20 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert len(watcher.of("summary")) == 20
     finally:
+        watcher.close()
+        sub.undeclare()
         router.close()
-    keys = {k for k, _ in received}
-    assert {"hil/bench-7/event", "hil/bench-7/state", "hil/bench-7/summary"} <= keys
-    summary = next(m for k, m in received if k.endswith("/summary"))
-    assert summary["phase"] == "DONE"
+
+
+def test_a_router_killed_mid_run_costs_counted_samples_only(tmp_path):
+    router, endpoint = start_router()
+    port = endpoint.rsplit(":", 1)[1]
+    bridge = Process(["run", "--no-plots", "--out", str(tmp_path), *SIMULATED,
+                      "--station", "r1", "--connect", endpoint], "bridge")
+    watcher = None
+    try:
+        bridge.wait_for(r"phase UNLEARN", 60)
+        time.sleep(1.0)
+        router.stop()  # SIGKILL mid-run
+        time.sleep(2.0)
+        router, endpoint = start_router(f"tcp/127.0.0.1:{port}")
+        watcher = Watcher(endpoint, "r1")
+        deadline = time.monotonic() + 20
+        while not watcher.of("state") and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert watcher.of("state"), "telemetry did not resume on the restarted router"
+        assert bridge.wait(120) == 0, "\n".join(bridge.lines[-15:])
+    finally:
+        bridge.stop()
+        router.stop()
+        if watcher is not None:
+            watcher.close()
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    s = summary["stats"]
+    # the cycle kept its period: no more skipped slots than a host stall or two would cause
+    assert s["skipped_slots"] <= 0.01 * s["slots"] + 20, s
+    lines = (tmp_path / "journal.jsonl").read_text().splitlines()
+    records = [json.loads(x) for x in lines[1:-1]]
+    assert [r["seq"] for r in records] == list(range(len(records)))  # complete
+    assert json.loads(lines[-1])["records"] == len(records)
+    final = [line for line in bridge.lines if line.startswith("telemetry: ")][-1]
+    published, dropped = map(int, re.search(r"(\d+) samples published, (\d+) dropped",
+                                            final).groups())
+    assert published > 0
+    assert dropped > 0  # what was put while no router was there is counted, not hidden
+    print(final)

@@ -1,0 +1,256 @@
+"""Safe on a real machine, with real processes on loopback: a stop by any signal keeps the
+carried workpiece, bad remote commands are rejected while the run goes on, a half-open PLC is
+left and named, a crashing or hanging cycle ends safely, and no helper outlives the bridge."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymodbus.client import ModbusTcpClient
+
+from hil import profile
+from hil.contract import FORCED_OFF, MAGNET
+from integration.procs import HIL, Events, Process, start_emulator, telemetry_endpoint
+
+P = profile.load()
+COILS = P.io.coils
+HOLDING = P.io.holding_registers
+SIMULATED = ["--set", 'lfd.demonstration="simulation"']
+
+
+def bridge_for(port, out, *extra, env=None):
+    return Process(["run", "--out", str(out), "--no-plots", "--timeout", "120",
+                    "--set", "station.start_emulator=false", "--set", f"modbus.port={port}",
+                    *SIMULATED, *extra], "bridge", log=out / "bridge.log", env=env)
+
+
+def coils(client):
+    bits = client.read_coils(0, count=8, device_id=1).bits
+    return {name: bits[address] for name, address in COILS.items()}
+
+
+def holding(client, name):
+    return client.read_holding_registers(0, count=10, device_id=1).registers[HOLDING[name]]
+
+
+def wait_for(predicate, timeout, what):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{what}: not within {timeout} s")
+
+
+class Killed:
+    """A plain subprocess for the ``procs`` list."""
+
+    def __init__(self, popen):
+        self.popen = popen
+
+    def close(self):
+        self.popen.kill()
+        self.popen.wait(10)
+
+
+@pytest.fixture
+def procs():
+    started = []
+    yield started
+    for p in reversed(started):
+        if isinstance(p, Process):
+            p.stop()
+        else:
+            p.close()
+
+
+def alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is dead; its parent has not reaped it yet
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_stop_during_imitation_keeps_the_carried_workpiece(tmp_path, procs, sig, status):
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    bridge = bridge_for(port, tmp_path)
+    procs.append(bridge)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    procs.append(client)
+    wait_for(lambda: holding(client, "workpiece_held") == 1, 90, "the workpiece picked")
+    time.sleep(0.5)  # carrying it now
+    bridge.signal(sig)
+    assert bridge.wait(30) == status, "\n".join(bridge.lines[-10:])
+    name = signal.Signals(sig).name
+    assert f"hil run: stopped by {name}; outputs left safe (valves centred, Z up, magnet as it " \
+           f"was)" in bridge.lines
+    assert not any("Traceback" in line for line in bridge.lines)
+    c = coils(client)
+    assert c[MAGNET] and not any(c[v] for v in FORCED_OFF), c
+    assert holding(client, "workpiece_held") == 1
+    # and still so once the PLC watchdog has seen the heartbeat stop
+    time.sleep(P.plant.watchdog_s + 0.3)
+    assert holding(client, "status") & 2  # watchdog tripped
+    c = coils(client)
+    assert c[MAGNET] and not any(c[v] for v in FORCED_OFF), c
+    assert holding(client, "workpiece_held") == 1
+
+
+def test_sigterm_of_a_default_run_leaves_no_child_behind(tmp_path, procs):
+    bridge = Process(["run", "--out", str(tmp_path), "--no-plots"], "bridge")
+    procs.append(bridge)
+    pid = int(bridge.wait_for(r"S7 emulator \(pid (\d+)\)", 60).group(1))
+    assert alive(pid)
+    time.sleep(1.0)
+    bridge.signal(signal.SIGTERM)
+    assert bridge.wait(30) == 143
+    wait_for(lambda: not alive(pid), 10, "the emulator gone")
+
+
+def test_kill_9_of_the_bridge_takes_its_emulator_along_and_the_journal_replays(tmp_path,
+                                                                               procs):
+    bridge = Process(["run", "--out", str(tmp_path), "--no-plots", *SIMULATED], "bridge")
+    procs.append(bridge)
+    pid = int(bridge.wait_for(r"S7 emulator \(pid (\d+)\)", 60).group(1))
+    events = Events(telemetry_endpoint(bridge))
+    procs.append(events)
+    events.wait_event(r"imitation of", 60)
+    time.sleep(1.0)
+    last_state = events.of("state")[-1]["slot"]
+    bridge.signal(signal.SIGKILL)
+    bridge.wait(10)
+    wait_for(lambda: not alive(pid), 10, "the emulator gone with its parent")
+    lines = (tmp_path / "journal.jsonl").read_bytes().split(b"\n")
+    records = [json.loads(x) for x in lines[1:] if x.endswith(b"}")]
+    # at most a few cycles lost: the journal is written record by record off the cycle
+    assert records[-1]["slot"] >= last_state - 5
+    r = subprocess.run([*HIL, "replay", str(tmp_path / "journal.jsonl")], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "the run was cut" in r.stdout and "replay stopped there" in r.stdout
+
+
+def test_bad_remote_commands_during_closed_loop_imitation_are_rejected(tmp_path, procs):
+    bridge = Process(["run", "--out", str(tmp_path), "--no-plots", *SIMULATED,
+                      "--set", 'lfd.imitation="closed_loop"'], "bridge", log=tmp_path / "log")
+    procs.append(bridge)
+    events = Events(telemetry_endpoint(bridge))
+    procs.append(events)
+    events.wait_event(r"imitation of", 60)
+    payloads = [b"target x=abc", b"target x=800", b"target y=-1", b"", os.urandom(10240)]
+    for payload in payloads:
+        events.put("hil/gantry1/command", payload)
+    assert bridge.wait(120) == 0, "\n".join(bridge.lines[-15:])
+    output = "\n".join(bridge.lines)
+    assert "Traceback" not in output
+    texts = [m["text"] for m in events.of("event") if m["text"].startswith("command rejected")]
+    assert texts[:4] == [
+        "command rejected: 'target x=abc': 'abc' is not a number of mm",
+        "command rejected: 'target x=800': x 800 mm is outside 0..700 mm",
+        "command rejected: 'target y=-1': y -1 mm is outside 0..500 mm",
+        "command rejected: an empty command"]
+    assert texts[4].startswith("command rejected: 10240 bytes starting ")
+    assert len(texts) == 5
+
+
+def test_a_half_open_plc_is_left_named_and_retried(tmp_path, procs):
+    server = subprocess.Popen([sys.executable, str(Path(__file__).with_name("silent_plc.py")),
+                               "--seconds", "60"], stdout=subprocess.PIPE, text=True)
+    procs.append(Killed(server))
+    port = int(server.stdout.readline().rsplit(":", 1)[1])
+    started = time.monotonic()
+    r = subprocess.run([*HIL, "run", "--out", str(tmp_path), "--no-plots", "--timeout", "10",
+                        "--set", "station.start_emulator=false", "--set", f"modbus.port={port}"],
+                       capture_output=True, text=True, timeout=60)
+    elapsed = time.monotonic() - started
+    server.kill()
+    connections = [line for line in server.stdout.read().splitlines()
+                   if line.startswith("connection")]
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "Traceback" not in r.stdout + r.stderr
+    assert len(connections) >= 3, connections
+    assert "device fault: FC2 address 0 count 16: no reply within 3 ms; valves safe" in r.stdout
+    assert r.stderr.strip().splitlines()[-1].startswith("hil run: ended in FAULT: device: ")
+    assert elapsed < 30
+
+
+def test_a_crash_inside_a_cycle_ends_the_run_safely_in_one_line(tmp_path, procs):
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    injection = {"stage": "step", "action": "raise", "phase": "IMITATE", "after_s": 0}
+    bridge = bridge_for(port, tmp_path, env={"HIL_FAULT_INJECTION": json.dumps(injection)})
+    procs.append(bridge)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    procs.append(client)
+    assert bridge.wait(120) == 1
+    out = "\n".join(bridge.lines)
+    assert "Traceback" not in out
+    last = bridge.lines[-1]
+    assert last.startswith("hil run: stopped: InjectedFault in the step stage at slot ")
+    assert "outputs left safe (valves centred, Z up, magnet as it was)" in last
+    assert (tmp_path / "crash.txt").read_text().startswith("Traceback")
+    c = coils(client)
+    assert not any(c[v] for v in FORCED_OFF)
+    r = subprocess.run([*HIL, "replay", str(tmp_path / "journal.jsonl")], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and "the run stopped at seq" in r.stdout, r.stdout + r.stderr
+
+
+def test_a_hung_cycle_the_plc_drops_the_valves_and_the_bridge_says_so(tmp_path, procs):
+    emulator, port = start_emulator()
+    procs.append(emulator)
+    hang_s = 1.5
+    # a second into the imitation the carriage is on its way to the first state
+    injection = {"stage": "step", "action": "hang", "phase": "IMITATE", "after_s": 1.0,
+                 "seconds": hang_s}
+    bridge = bridge_for(port, tmp_path, env={"HIL_FAULT_INJECTION": json.dumps(injection)})
+    procs.append(bridge)
+    events = Events(telemetry_endpoint(bridge))
+    procs.append(events)
+    client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
+    client.connect()
+    procs.append(client)
+    events.wait_event(r"phase IMITATE", 90)
+    # watch the heartbeat and the outputs as the PLC sees them
+    beat, beat_at, dropped_at, driven = holding(client, "heartbeat"), time.monotonic(), None, {}
+    end = time.monotonic() + hang_s + 4
+    while time.monotonic() < end:
+        now_beat = holding(client, "heartbeat")
+        now = time.monotonic()
+        outputs = coils(client)
+        if now_beat != beat:
+            if dropped_at is not None:
+                break  # the cycle runs again
+            beat, beat_at = now_beat, now
+            driven = {}
+        elif dropped_at is None:
+            on = [v for v in FORCED_OFF if outputs[v]]
+            if on:
+                driven = {"valves": on, "at": now}
+            elif driven and now - beat_at > 0.05:
+                dropped_at = now
+    assert dropped_at is not None, "no valve seen driven, then dropped, during the hang"
+    assert outputs[MAGNET]  # the carried workpiece stays held
+    took = dropped_at - beat_at
+    print(f"valves safe {took * 1000:.0f} ms after the last heartbeat "
+          f"(watchdog {P.plant.watchdog_s * 1000:.0f} ms)")
+    assert took <= P.plant.watchdog_s + 0.15
+    stall = events.wait_event(r"^cycle stalled: slot \d+ has been in its step stage for", 5)
+    assert stall["slot"] > 0
+    events.wait_event(r"phase FAULT: fault: cycle watchdog: one cycle took", 5)
+    events.wait_event(r"phase HOLD", 5)
+    bridge.signal(signal.SIGINT)
+    assert bridge.wait(30) == 130

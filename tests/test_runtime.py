@@ -1,0 +1,117 @@
+"""The scan loop cannot crash: an exception in any stage writes the safe outputs in the same
+cycle, puts the program in FAULT naming it, journals it and ends the run; rejected commands are
+events, never exceptions."""
+
+import pytest
+from lfd_helpers import VALVES, Recorder
+
+from hil import profile
+from hil.commands import Inbox
+from hil.contract import MAGNET
+from hil.cycle import VirtualClock
+from hil.fault_injection import Injection
+from hil.journal import Journal, read
+from hil.lfd import Phase, Program
+from hil.runtime import Runtime
+from tools.station import Station
+
+
+def run_with(injection=None, overrides=(), tmp_path=None, inbox=None, hook=None, max_s=120,
+             progress=None):
+    from devices.sim import SimDevice
+
+    p = profile.load(overrides=['lfd.demonstration="simulation"', *overrides])
+    device = SimDevice(p)
+    device.configure()
+    device.activate()
+    recorder = Recorder(device, hook)
+    journal = Journal(tmp_path / "journal.jsonl", p.path, p.document) if tmp_path else None
+    program = Program(p)
+    rt = Runtime(program, recorder, VirtualClock(device.advance), journal=journal,
+                 inbox=inbox, injection=injection, progress=progress)
+    recorder.runtime = rt
+    rt.run(max_s)
+    if journal is not None:
+        journal.close()
+    return rt, recorder, device
+
+
+@pytest.mark.parametrize("stage", ["read", "step", "write", "journal", "publish"])
+def test_an_exception_in_any_stage_ends_the_run_safely_and_named(stage, tmp_path):
+    injection = Injection(stage, "raise", after_s=3.0, phase="IMITATE")
+    rt, recorder, device = run_with(injection, tmp_path=tmp_path)
+    assert rt.crashed is not None
+    assert rt.crashed.startswith(f"InjectedFault in the {stage} stage at slot ")
+    assert "injected by HIL_FAULT_INJECTION" in rt.crashed
+    # the outputs of the crashed cycle: the safe state, the magnet kept (it was carrying)
+    _slot, last = recorder.written[-1]
+    assert not any(last.bits[v] for v in VALVES)
+    assert last.bits[MAGNET] is True
+    assert device.station.plant.held  # the workpiece is still in the gripper
+    assert rt.program.phase is Phase.FAULT
+    assert any(t.startswith("phase FAULT: fault: internal error: InjectedFault") for _, t in
+               rt.program.events)
+    assert rt.status["crashed"] == rt.crashed and rt.status["phase"] == "FAULT"
+    _, records, _ = read(tmp_path / "journal.jsonl")
+    records = list(records)
+    if stage != "journal":
+        assert records[-1]["crash"] == rt.crashed
+        assert records[-1]["out"]["bits"][MAGNET] is True
+
+
+def test_a_hang_in_a_virtual_run_is_just_a_long_cycle():
+    """Virtual time has no wall-clock stall watch; the cycle watchdog still sees the cycle."""
+    injection = Injection("step", "hang", after_s=3.0, phase="IMITATE", seconds=0.0)
+    rt, _, _ = run_with(injection)
+    assert rt.crashed is None and rt.program.phase is Phase.DONE
+
+
+def test_rejected_commands_are_events_and_the_run_completes():
+    inbox = Inbox({"x": 700.0, "y": 500.0})
+    sent = {}
+
+    def hook(rt):
+        p = rt.program
+        if p.phase is Phase.IMITATE and "done" not in sent:
+            sent["done"] = True
+            for payload in (b"target x=abc", b"target x=800", b"target y=-1", b"",
+                            bytes(range(256)) * 40):
+                inbox.offer(payload)
+
+    lines = []
+    rt, _, _ = run_with(overrides=['lfd.imitation="closed_loop"'], inbox=inbox, hook=hook,
+                        progress=lines.append)
+    assert rt.crashed is None and rt.program.phase is Phase.DONE
+    assert rt.rejected == 5
+    rejected = [line.split("] ", 1)[1] for line in lines if "command rejected" in line]
+    assert rejected == [
+        "command rejected: 'target x=abc': 'abc' is not a number of mm",
+        "command rejected: 'target x=800': x 800 mm is outside 0..700 mm",
+        "command rejected: 'target y=-1': y -1 mm is outside 0..500 mm",
+        "command rejected: an empty command",
+        "command rejected: 10240 bytes starting 00 01 02 03 04 05 06 07: longer than the 256 a "
+        "command may have"]
+
+
+def test_a_stop_stops_even_behind_a_burst():
+    inbox = Inbox({"x": 700.0, "y": 500.0}, capacity=64)
+
+    def hook(rt):
+        if rt.program.phase is Phase.IMITATE and rt.schedule.slot % 50 == 0:
+            inbox.offer(b"stop")
+            for _ in range(200):
+                inbox.offer(b"resume")
+
+    rt, _recorder, _ = run_with(inbox=inbox, hook=hook)
+    assert rt.program.phase is Phase.DONE
+    assert any("stopped by the operator" in t for _, t in rt.program.events)
+    assert rt.program.imitation.workpiece_mm is None  # it stopped before the put-down
+    assert rt.commands_dropped > 0
+
+
+def test_station_of_the_emulators_forces_the_contracts_safe_state():
+    st = Station(profile.load())
+    st.command({"x_extend": True, "magnet": True})
+    st.watchdog_tripped = True
+    assert st.output_bits() == {"x_extend": False, "x_retract": False, "y_extend": False,
+                                "y_retract": False, "z_down": False, "magnet": True}
