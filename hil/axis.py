@@ -1,17 +1,27 @@
 """Positioning a pneumatic axis on an on/off 5/3 valve, from transducer readings alone.
 
 A closed-centre valve can only push, pull or hold, and the trapped air carries the piston on
-after the valve closes. So the controller closes the valve early, when the stopping distance it
-predicts (speed * ``stop_time_s``) would take the piston to the target, and corrects what is left
-with short pulses once the axis stands still. Everything counts in cycles: no clock.
+after the valve closes. ``Positioner`` moves one axis to a target in three ways, by the error
+of the axis standing still:
 
-A standing axis is judged by the mean of its settle window (``AxisTracker.position``), not by
-the last reading: with single readings, transducer noise (0.3 mm, 1 sigma) around the edge of
-the band made the command flicker on and off every cycle, too short for the valve's switching
-time (20 ms) to open it, and the state timed out just outside the band (seen over CAN). The
-mean of 15 readings has a noise of 0.08 mm, and the axis does not move while it stands; a small
-hysteresis (a standing axis starts a correction only beyond ``band + hysteresis``) keeps even a
-mean that sits on the edge from toggling the valve.
+- far (more than ``pulse_below_mm``): drive, and close the valve early, when the stopping
+  distance it predicts (speed * stop time) would take the piston to the target; the stop time
+  starts at ``stop_time_s`` and is learned from each drive (how far the axis really ran on
+  after the valve closed, over the speed estimate at that moment), so the dead time of the
+  loop is part of it;
+- near: one pulse of ``pulse`` cycles towards the target, then wait until the axis stands
+  again before looking at the error (the pulse length is learned: longer when a pulse did not
+  move the axis, the valve's switching time eats a short one; shorter when it overshot by more
+  than the band);
+- within ``band_mm`` (``band + hysteresis`` once it was there): arrived, valve centred.
+
+Why not feedback every cycle near the target: with the dead time of a fieldbus loop (a
+transducer frame up to a cycle old, the valve terminal a cycle later, the valve's own 20 ms)
+the valve stayed open for six or seven cycles after a small correction began and the axis
+oscillated about the target by +-8 mm until the state timed out (seen over CAN under load).
+A standing axis is judged by the mean of its settle window, not the last reading: single
+readings with 0.3 mm noise around the edge of the band made the command flicker. Everything
+counts in cycles: no clock.
 """
 
 from __future__ import annotations
@@ -71,14 +81,125 @@ class AxisTracker:
 
 
 def valve_command(target_mm: float, position_mm: float, speed_mm_s: float, band_mm: float,
-                  stop_time_s: float, holding: bool = False, hysteresis_mm: float = 0.0) -> int:
-    """+1 extend, -1 retract, 0 centre, for one axis this cycle. ``holding``: the valve was
-    centred last cycle (a correction then needs ``band + hysteresis``)."""
+                  stop_time_s: float) -> int:
+    """Driving: +1 extend, -1 retract, 0 centre (close now: it coasts the rest)."""
     error = target_mm - position_mm
-    if abs(error) <= band_mm + (hysteresis_mm if holding else 0.0):
+    if abs(error) <= band_mm:
         return 0
     direction = 1 if error > 0 else -1
     coast = speed_mm_s * stop_time_s  # where the piston would stop if the valve closed now
     if direction * (error - coast) > band_mm / 2:
         return direction
     return 0
+
+
+@dataclass
+class PositionerConfig:
+    band_mm: float
+    hysteresis_mm: float
+    stop_time_s: float
+    pulse_below_mm: float
+    min_pulse: int
+    """Cycles of the shortest pulse: the valve's switching time, rounded up."""
+    max_pulse: int
+    min_speed_to_learn_mm_s: float = 50.0
+    """Below this speed at the close, a drive says too little about the stop time."""
+    stop_time_range_s: tuple[float, float] = (0.01, 0.5)
+
+
+@dataclass
+class Positioner:
+    """One axis to one target (see the module docstring); ``step`` once a cycle."""
+
+    cfg: PositionerConfig
+    pulse: int = 0
+    """The pulse length in cycles, learned from how far pulses moved the axis."""
+    mode: str = "stand"
+    arrived: bool = False
+    pulses: int = 0
+    _left: int = 0
+    _direction: int = 0
+    _waited: int = 0
+    _pulse_from: float | None = None
+    _pulse_target: float = 0.0
+    stop_time_s: float = 0.0
+    """The learned stop time: distance run on after the close / the speed estimate then."""
+    _closed_at: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        self.pulse = self.pulse or self.cfg.min_pulse
+        self.stop_time_s = self.stop_time_s or self.cfg.stop_time_s
+
+    def new_target(self) -> None:
+        self.arrived = False
+
+    def step(self, target_mm: float, tracker: AxisTracker) -> int:
+        """The valve command this cycle: +1 extend, -1 retract, 0 centre."""
+        if self.mode == "pulse":
+            if self._left > 0:
+                self._left -= 1
+                return self._direction
+            self._wait()
+        elif self.mode == "drive":
+            command = valve_command(target_mm, tracker.position, tracker.speed,
+                                    self.cfg.band_mm, self.stop_time_s)
+            if command != 0:
+                return command
+            self._closed_at = (tracker.position, tracker.speed)
+            self._wait()
+        if self.mode == "wait":
+            # the settle window must hold only readings taken after the valve closed
+            self._waited += 1
+            if self._waited < tracker.settle_cycles or not tracker.settled:
+                return 0
+            self._learn(tracker.position)
+            self._learn_stop(tracker.position)
+            self.mode = "stand"
+        if not tracker.settled:
+            return 0
+        return self._decide(target_mm, tracker)
+
+    def _wait(self) -> None:
+        self.mode, self._waited = "wait", 0
+
+    def _decide(self, target_mm: float, tracker: AxisTracker) -> int:
+        c = self.cfg
+        error = target_mm - tracker.position
+        if abs(error) <= c.band_mm + (c.hysteresis_mm if self.arrived else 0.0):
+            self.arrived = True
+            return 0
+        self.arrived = False
+        direction = 1 if error > 0 else -1
+        if abs(error) > c.pulse_below_mm:
+            self.mode = "drive"
+            return direction
+        self.mode, self._left, self._direction = "pulse", self.pulse - 1, direction
+        self._pulse_from, self._pulse_target = tracker.position, target_mm
+        self.pulses += 1
+        return direction
+
+    def _learn(self, position: float) -> None:
+        """After a pulse: longer next time if it hardly moved the axis, shorter if it went
+        past the target by more than the band."""
+        start = self._pulse_from
+        if start is None:
+            return
+        self._pulse_from = None
+        moved = abs(position - start)
+        if moved < 0.3 * self.cfg.band_mm:
+            self.pulse = min(self.cfg.max_pulse, self.pulse + 1)
+        elif moved > abs(self._pulse_target - start) + self.cfg.band_mm:
+            self.pulse = max(self.cfg.min_pulse, self.pulse - 1)
+
+    def _learn_stop(self, position: float) -> None:
+        """After a drive: the stop time that would have predicted where the axis stopped."""
+        closed = self._closed_at
+        if closed is None:
+            return
+        self._closed_at = None
+        at, speed = closed
+        if abs(speed) < self.cfg.min_speed_to_learn_mm_s:
+            return
+        ran_on = (position - at) / speed  # seconds; negative: it stopped short of the close
+        low, high = self.cfg.stop_time_range_s
+        self.stop_time_s = min(high, max(low, (self.stop_time_s + ran_on) / 2))

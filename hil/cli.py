@@ -30,6 +30,7 @@ COMMANDS = {
     "bench": ("tools.bench", "benchmarks that print measured figures"),
     "emulate": ("tools.emulate", "run an emulated station: S7-1500 IO image or CAN nodes"),
     "can-hub": ("tools.can_hub", "a socketcand-protocol CAN hub on 127.0.0.1"),
+    "soak": ("tools.soak", "the real-time process over and over, watching for leaks"),
 }
 
 

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from hil.axis import AxisTracker, valve_command
+from hil.axis import AxisTracker, Positioner, PositionerConfig
 from hil.commands import Command, Fault, Resume, Stop, Target
 from hil.contract import safe_bits
 from hil.image import InputImage, OutputImage, Position, scale
@@ -138,8 +138,11 @@ class Program:
                          for a in AXES}
         settle = max(1, round(self.cfg.settle_s / self.period))
         self.trackers = {a: AxisTracker(self.period, settle) for a in AXES}
-        self._commands = dict.fromkeys(AXES, 0)
-        """The valve command of each axis in the last positioning cycle."""
+        positioning = PositionerConfig(
+            self.cfg.band_mm, self.cfg.band_hysteresis_mm, self.cfg.stop_time_s,
+            self.cfg.pulse_below_mm, max(1, math.ceil(self.cfg.min_pulse_s / self.period)),
+            max(1, math.ceil(self.cfg.max_pulse_s / self.period)))
+        self.positioners = {a: Positioner(positioning) for a in AXES}
         self.positions: dict[str, Position | None] = dict.fromkeys(AXES)
         self.plan: deque[Phase] = deque([Phase.HOME, Phase.UNLEARN])
         if self.cfg.demonstration == "teleoperation":
@@ -500,20 +503,17 @@ class Program:
         if self.cfg.imitation == "closed_loop":
             im.targets.append(target)
         self._target = target
+        for positioner in self.positioners.values():
+            positioner.new_target()
         im.timer = 0
 
     def _position(self, bits: dict[str, bool]) -> bool:
         """Drive both axes towards the current target; True once both stand in the band."""
-        cfg = self.cfg
         arrived = True
         for k, a in enumerate(AXES):
-            tracker = self.trackers[a]
-            command = valve_command(self._target[k], tracker.position, tracker.speed,
-                                    cfg.band_mm, cfg.stop_time_s, self._commands[a] == 0,
-                                    cfg.band_hysteresis_mm)
-            self._commands[a] = command
-            self._valves(bits, a, command)
-            arrived = arrived and command == 0 and tracker.settled
+            positioner = self.positioners[a]
+            self._valves(bits, a, positioner.step(self._target[k], self.trackers[a]))
+            arrived = arrived and positioner.arrived
         return arrived
 
     def _hold(self, im: Imitation, bits: dict[str, bool]) -> None:

@@ -135,6 +135,9 @@ class LfdConfig:
     imitation: str
     band_mm: float
     band_hysteresis_mm: float
+    pulse_below_mm: float
+    min_pulse_s: float
+    max_pulse_s: float
     stop_time_s: float
     settle_s: float
     move_timeout_s: float
@@ -478,6 +481,9 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
         imitation=lt.string("imitation", "replay", choices=("replay", "closed_loop")),
         band_mm=lt.number("band_mm", 2.0, low=0, low_open=True),
         band_hysteresis_mm=lt.number("band_hysteresis_mm", 0.5, low=0, high=50),
+        pulse_below_mm=lt.number("pulse_below_mm", 15.0, low=0),
+        min_pulse_s=lt.number("min_pulse_ms", 20, low=0, high=1000) / 1000,
+        max_pulse_s=lt.number("max_pulse_ms", 100, low=0, high=5000) / 1000,
         stop_time_s=lt.number("stop_time_ms", 60, low=0) / 1000,
         settle_s=lt.number("settle_ms", 150, low=0) / 1000,
         move_timeout_s=lt.number("move_timeout_ms", 4000, low=1) / 1000,

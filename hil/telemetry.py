@@ -54,13 +54,18 @@ LINGER_S = 0.2
 
 
 def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
-    """A loopback-only configuration: explicit endpoints, no multicast scouting."""
+    """Explicit endpoints, no multicast scouting, no shared memory.
+
+    Shared memory is off because eclipse-zenoh 1.10 keeps a ``/dev/shm/*.zenoh`` descriptor of
+    every session open after ``close`` (``hil soak`` counted one more per round; none with it
+    off), and the samples here are small JSON over TCP anyway."""
     config = zenoh.Config()
     config.insert_json5("mode", json.dumps(mode))
     config.insert_json5("listen/endpoints", json.dumps(list(listen)))
     config.insert_json5("connect/endpoints", json.dumps(list(connect)))
     config.insert_json5("scouting/multicast/enabled", "false")
     config.insert_json5("adminspace/enabled", "true")
+    config.insert_json5("transport/shared_memory/enabled", "false")
     return config
 
 

@@ -5,6 +5,8 @@ skipped, named and counted with the good reply behind it still decoded."""
 import socket
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from modbus_fakes import FakePlc, exception_reply, frame, good_reply
 from pymodbus.framer import FramerSocket
 from pymodbus.pdu import DecodePDU
@@ -192,3 +194,38 @@ def test_connect_refused_is_named():
     c = ModbusTcpClient("127.0.0.1", port, 1, 0.05)
     with pytest.raises(Exception, match=f"connect to 127.0.0.1:{port}"):
         c.connect()
+
+
+# --- property: whatever precedes it, the good reply is found ------------------------------
+
+
+GOOD = pymodbus_frame(REPLY, tid=7)
+HEADERS = (GOOD[:7], GOOD[:6] + b"\x01")
+
+
+@settings(max_examples=3000, derandomize=True, deadline=None, database=None)
+@given(st.lists(st.binary(max_size=40), max_size=8), st.integers(1, 12))
+def test_any_garbage_before_a_good_reply_is_skipped(chunks, split):
+    prefix = b"".join(chunks)
+    if GOOD[:7] in prefix:
+        return  # the reply's own header inside the garbage is not garbage
+    f = ReplyFinder()
+    stream = prefix + GOOD
+    got = None
+    for k in range(0, len(stream), split):  # in segments of any size
+        f.buffer += stream[k:k + split]
+        got = f.find(7, 1, 4, 8)
+        if got is not None:
+            break
+    assert got is not None and decode_registers(got, 3, "t") == [1, 2, 65535]
+    assert sum(f.rejected.values()) >= (1 if prefix else 0)
+
+
+@settings(max_examples=3000, derandomize=True, deadline=None, database=None)
+@given(st.binary(max_size=600))
+def test_any_bytes_never_raise_and_the_buffer_stays_bounded(data):
+    f = ReplyFinder()
+    for k in range(0, len(data), 64):
+        f.buffer += data[k:k + 64]
+        f.find(7, 1, 4, 8)
+        assert len(f.buffer) <= 260 + 64

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import socket
 import time
 
 from hil.errors import UserError
@@ -39,6 +40,8 @@ MAX_LINE = 256
 MAX_PENDING_BYTES = 256 * 1024
 """About 5000 frames: 2.5 s of the station's traffic."""
 SLOW_CLIENT_S = 2.0
+SEND_BUFFER = 64 * 1024
+"""The kernel's send buffer per client (loopback would otherwise grow it to megabytes)."""
 STANDARD_ID_MAX, EXTENDED_ID_MAX = 0x7FF, 0x1FFFFFFF
 CAN_ERR_FLAG = 0x20000000
 
@@ -104,6 +107,9 @@ class Hub:
     async def serve_client(self, reader: asyncio.StreamReader,
                            writer: asyncio.StreamWriter) -> None:
         client = Client(writer)
+        sock = writer.get_extra_info("socket")
+        if sock is not None:  # a lagging client shows in the backlog soon, not megabytes later
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
         self.clients.add(client)
         writer.write(b"< hi >")
         try:
