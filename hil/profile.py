@@ -291,9 +291,12 @@ def apply_overrides(doc: dict[str, Any], overrides: Sequence[str]) -> None:
 def load(path: Path | str = DEFAULT_PROFILE, overrides: Sequence[str] = ()) -> Profile:
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
-        raise ProfileError(f"{path}: cannot read the profile: {exc.strerror}") from None
+        raise ProfileError(f"{path}: cannot read the profile: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ProfileError(f"{path}: not UTF-8 text (byte {exc.start}: "
+                           f"{exc.object[exc.start:exc.start + 4].hex(' ')})") from None
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

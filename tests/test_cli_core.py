@@ -136,3 +136,24 @@ def test_bench_can_json_has_the_documented_keys():
     # both clients of the hub got the same frames
     assert figures["driver_frames_per_s"] == pytest.approx(figures["raw_frames_per_s"], rel=0.05)
     assert figures["driver_frames_per_s"] > 500
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["run", "--virtual", "--profile", "{bad_profile}"], "not UTF-8 text (byte 8: ff fe"),
+    (["run", "--virtual", "--out", "{a_file}"], "--out {a_file}: not a folder"),
+    (["run", "--virtual", "--listen", "tcp/999.0.0.1:1"], "Zenoh refused the session"),
+    (["run", "--virtual", "--set", "cycle.period_ms=fast"], "key cycle.period_ms: expected a number"),
+    (["run", "--virtual", "--set", "nonsense"], "override 'nonsense': expected KEY.PATH=VALUE"),
+    (["replay", "{a_file}"], "is not an 'ipan-hil journal 2' header"),
+])
+def test_a_users_mistake_is_one_line_and_exit_2(tmp_path, args, needle):
+    bad_profile = tmp_path / "bad.toml"
+    bad_profile.write_bytes(b"# ok\nx =\xff\xfe 1\n")
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    fill = {"bad_profile": bad_profile, "a_file": a_file}
+    r = hil(*[a.format(**fill) for a in args], timeout=60)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle.format(**fill) in lines[0], r.stderr
+    assert "Traceback" not in r.stdout + r.stderr

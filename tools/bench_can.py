@@ -26,6 +26,7 @@ import numpy as np
 from devices.can_bus import CanDevice, bus_filters
 from devices.can_frames import load_dbc
 from hil import profile as profile_mod
+from hil.children import LISTENING, Child
 
 PERIOD_S = 0.010
 RATES_HZ = (350, 2000)
@@ -69,12 +70,10 @@ def measure(quick: bool) -> dict[str, Any]:
 
 
 def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
-    hub = subprocess.Popen([sys.executable, "-m", "hil.cli", "can-hub", "--port", "0"],
-                           stdout=subprocess.PIPE, text=True)
+    hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub")
     send = None
     try:
-        assert hub.stdout is not None
-        port = int(hub.stdout.readline().rsplit(":", 1)[1])
+        port = int(hub.ready.group(1))
         config = profile_mod.load(profile_mod.PROFILE_DIR / "gantry-can-emulated.toml",
                                   [f"can.port={port}", "can.stale_ms=1000",
                                    "can.feedback_stale_ms=1000"])
@@ -127,8 +126,7 @@ def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
     finally:
         if send is not None:
             send.wait(30)
-        hub.terminate()
-        hub.wait(10)
+        hub.stop()
     d = np.asarray(driver_t) * 1e6
     r = np.asarray(raw_t) * 1e6
     c = np.asarray(decode_t) * 1e6

@@ -8,7 +8,9 @@ For periods of 2 ms and 10 ms:
   (the naive loop drifts by its per-cycle oversleep plus the work);
 - the per-cycle I/O time of the S7 driver (``read`` + ``write``, five requests) against the S7
   emulator in its own process, next to a minimal hand-written Modbus/TCP client over a raw
-  socket doing the same five requests to the same server, in alternating blocks;
+  socket and pymodbus's synchronous client doing the same five requests to the same server,
+  in alternating blocks (the driver keeps its own client while pymodbus's costs more than 1.3x
+  the raw one);
 - the cost of the telemetry publish inside the cycle, as the runtime does it (a state sample
   handed to the publisher), at the 10 ms period.
 
@@ -23,8 +25,6 @@ import argparse
 import json
 import socket
 import struct
-import subprocess
-import sys
 import time
 from typing import Any
 
@@ -32,6 +32,7 @@ import numpy as np
 
 from devices.s7_modbus import S7ModbusDevice
 from hil import profile as profile_mod
+from hil.children import LISTENING, Child
 from hil.cycle import RealClock, Schedule
 from hil.image import OutputImage
 from hil.net import figure9_network
@@ -118,19 +119,45 @@ class RawClient:
         self.sock.close()
 
 
+class PymodbusClient:
+    """pymodbus's synchronous client doing the cycle's five requests."""
+
+    def __init__(self, port: int) -> None:
+        import logging
+
+        from pymodbus.client import ModbusTcpClient
+
+        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+        self.client = ModbusTcpClient("127.0.0.1", port=port, timeout=1, retries=0)
+        self.client.connect()
+        self.beat = 0
+
+    def cycle(self, spans: dict[str, tuple[int, int]]) -> None:
+        c = self.client
+        c.read_discrete_inputs(spans["di"][0], count=spans["di"][1], device_id=1)
+        c.read_input_registers(spans["ir"][0], count=spans["ir"][1], device_id=1)
+        c.read_holding_registers(spans["hr"][0], count=spans["hr"][1], device_id=1)
+        self.beat = (self.beat + 1) & 0xFFFF
+        a, n = spans["hr_out"]
+        c.write_registers(a, [self.beat] * n, device_id=1)
+        a, n = spans["coils"]
+        c.write_coils(a, [False] * n, device_id=1)
+
+    def close(self) -> None:
+        self.client.close()
+
+
 def io_comparison(cycles: int) -> dict[str, Any]:
     profile = profile_mod.load()
-    emulator = subprocess.Popen([sys.executable, "-m", "hil.cli", "emulate", "s7", "--port",
-                                 "0"], stdout=subprocess.PIPE, text=True)
+    emulator = Child(["emulate", "s7", "--port", "0"], LISTENING, "S7 emulator")
     try:
-        assert emulator.stdout is not None
-        line = emulator.stdout.readline()
-        port = int(line.rsplit(":", 1)[1])
+        port = int(emulator.ready.group(1))
         config = profile_mod.load(overrides=[f"modbus.port={port}", "modbus.timeout_ms=4"])
         device = S7ModbusDevice(config.modbus, config.io)
         device.configure()
         device.activate()
         raw = RawClient(port)
+        pym = PymodbusClient(port)
         spans = {"di": (device.di.start, device.di.count), "ir": (device.ir.start,
                  device.ir.count), "hr": (device.hr.start, device.hr.count),
                  "hr_out": (device.hr_out.start, device.hr_out.count),
@@ -139,31 +166,36 @@ def io_comparison(cycles: int) -> dict[str, Any]:
                               {"heartbeat": 1, "lfd_phase": 0})
         driver_t: list[float] = []
         raw_t: list[float] = []
+        pym_t: list[float] = []
         faults = 0
         block = 50
         clock = time.perf_counter
         for k in range(cycles // block):
             for _ in range(block):
                 outputs.data["heartbeat"] = (outputs.data["heartbeat"] + 1) & 0xFFFF
-                if k % 2 == 0:
-                    t0 = clock()
+                t0 = clock()
+                if k % 3 == 0:
                     image = device.read()
                     device.write(outputs)
                     driver_t.append(clock() - t0)
                     faults += not image.ok
-                else:
-                    t0 = clock()
+                elif k % 3 == 1:
                     raw.cycle(spans)
                     raw_t.append(clock() - t0)
+                else:
+                    pym.cycle(spans)
+                    pym_t.append(clock() - t0)
         raw.close()
+        pym.close()
         device.shutdown()
     finally:
-        emulator.terminate()
-        emulator.wait(10)
-    d, r = percentiles(driver_t), percentiles(raw_t)
+        emulator.stop()
+    d, r, m = percentiles(driver_t), percentiles(raw_t), percentiles(pym_t)
     return {"driver_io_p50_us": d["p50_us"], "driver_io_p99_us": d["p99_us"],
             "raw_io_p50_us": r["p50_us"], "raw_io_p99_us": r["p99_us"],
-            "io_ratio_vs_raw": d["p50_us"] / r["p50_us"], "driver_faults": faults}
+            "pymodbus_io_p50_us": m["p50_us"], "pymodbus_io_p99_us": m["p99_us"],
+            "io_ratio_vs_raw": d["p50_us"] / r["p50_us"],
+            "pymodbus_ratio_vs_raw": m["p50_us"] / r["p50_us"], "driver_faults": faults}
 
 
 def publish_cost(period: float, cycles: int) -> dict[str, float]:
@@ -238,6 +270,9 @@ def run(args: argparse.Namespace) -> int:
           f"{r['driver_io_p99_us']:.0f}); raw socket client p50 {r['raw_io_p50_us']:.0f} us "
           f"(p99 {r['raw_io_p99_us']:.0f}); ratio {r['io_ratio_vs_raw']:.2f} "
           f"(target <= 1.3); driver faults {r['driver_faults']}")
+    print(f"pymodbus sync client per cycle: p50 {r['pymodbus_io_p50_us']:.0f} us (p99 "
+          f"{r['pymodbus_io_p99_us']:.0f}); ratio {r['pymodbus_ratio_vs_raw']:.2f} to the raw "
+          f"client ({'within' if r['pymodbus_ratio_vs_raw'] <= 1.3 else 'over'} 1.3x)")
     print(f"telemetry publish in the cycle: p50 {r['publish_p50_us']:.1f} us, p99 "
           f"{r['publish_p99_us']:.1f} us (target p50 < 10 us)")
     print(f"targets at 10 ms: period error {abs(r['period_error_pct']):.5f} % "

@@ -20,6 +20,15 @@ from hil.telemetry import session_config
 
 HIL = [sys.executable, "-m", "hil.cli"]
 
+# Time limits, innermost first, so that the bridge gives up first and says why, then the test's
+# wait, and pytest's timeout (pyproject.toml: 420 s) only as the last resort.
+RUN_S = 150
+"""``--timeout`` of a bridge running the simulated demonstration (it takes about 10 s)."""
+TELEOP_RUN_S = 200
+"""``--timeout`` of a bridge running the teleoperated demonstration (about 70 s)."""
+MARGIN_S = 30
+"""What a test waits beyond a bridge's own limit: its shutdown, the summary, the plots."""
+
 
 class Process:
     """A child process whose stdout lines are collected by a thread, with bounded waits."""

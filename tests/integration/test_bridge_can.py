@@ -11,7 +11,15 @@ import pytest
 from lfd_helpers import eq8_history, workpiece_bound_mm
 
 from hil import profile
-from integration.procs import Events, Process, read_journal, telemetry_endpoint
+from integration.procs import (
+    MARGIN_S,
+    RUN_S,
+    TELEOP_RUN_S,
+    Events,
+    Process,
+    read_journal,
+    telemetry_endpoint,
+)
 
 PROFILE = str(profile.PROFILE_DIR / "gantry-can-emulated.toml")
 P = profile.load(PROFILE)
@@ -20,9 +28,9 @@ VALVES = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down")
 
 def test_teleoperated_run_over_can(tmp_path):
     bridge = Process(["run", "--profile", PROFILE, "--out", str(tmp_path), "--no-plots",
-                      "--timeout", "200"], "bridge", log=tmp_path / "bridge.log")
+                      "--timeout", str(TELEOP_RUN_S)], "bridge", log=tmp_path / "bridge.log")
     try:
-        assert bridge.wait(240) == 0, "\n".join(bridge.lines[-30:])
+        assert bridge.wait(TELEOP_RUN_S + MARGIN_S) == 0, "\n".join(bridge.lines[-30:])
     finally:
         bridge.stop()
     assert any("CAN socketcand can0 at 127.0.0.1:" in line for line in bridge.lines)
@@ -43,7 +51,7 @@ def test_teleoperated_run_over_can(tmp_path):
 @pytest.fixture
 def faulty(tmp_path):
     bridge = Process(["run", "--profile", PROFILE, "--out", str(tmp_path), "--no-plots",
-                      "--timeout", "150", "--set", 'lfd.demonstration="simulation"'],
+                      "--timeout", str(RUN_S), "--set", 'lfd.demonstration="simulation"'],
                      "bridge", log=tmp_path / "bridge.log")
     events = node = None
     try:
@@ -105,7 +113,7 @@ def test_bad_frames_silence_and_a_valve_terminal_timeout(faulty):
     events.wait_event(r"valve terminal timed out", 5, since)
     events.wait_event(r"phase HOLD", 5, since)
     events.put("hil/gantry-can/command", "resume")
-    assert bridge.wait(120) == 0, "\n".join(bridge.lines[-30:])
+    assert bridge.wait(RUN_S + MARGIN_S) == 0, "\n".join(bridge.lines[-30:])
 
     _, records = read_journal(out / "journal.jsonl")
     by_slot = {r["slot"]: r for r in records}

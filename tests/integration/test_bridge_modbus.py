@@ -11,26 +11,32 @@ from lfd_helpers import eq8_history, workpiece_bound_mm
 
 from hil import profile
 from hil.journal import seal, unseal
-from integration.procs import HIL, Events, Process, read_journal, telemetry_endpoint
-
-RUN_TIMEOUT_S = 240
+from integration.procs import (
+    HIL,
+    MARGIN_S,
+    TELEOP_RUN_S,
+    Events,
+    Process,
+    read_journal,
+    telemetry_endpoint,
+)
 
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
-    bridge = Process(["run", "--out", str(out), "--timeout", "200"], "bridge",
+    bridge = Process(["run", "--out", str(out), "--timeout", str(TELEOP_RUN_S)], "bridge",
                      log=out / "bridge.log")
     watcher = events = None
     try:
         endpoint = telemetry_endpoint(bridge)
         watcher = Process(["watch", "--connect", endpoint, "--json", "--until-summary",
-                           "--duration", "220"], "watcher", log=out / "watch.jsonl")
+                           "--duration", str(TELEOP_RUN_S + MARGIN_S)], "watcher", log=out / "watch.jsonl")
         events = Events(endpoint)
         events.wait_event(r"phase DEMO_X", 30)
         queried = {"profile": events.get("hil/gantry1/profile"),
                    "status": events.get("hil/gantry1/status")}
-        rc = bridge.wait(RUN_TIMEOUT_S)
+        rc = bridge.wait(TELEOP_RUN_S + MARGIN_S)
         watcher_rc = watcher.wait(60)
         yield {"out": out, "rc": rc, "watcher_rc": watcher_rc, "bridge": bridge,
                "summary": json.loads((out / "summary.json").read_text()),

@@ -8,7 +8,15 @@ import pytest
 from pymodbus.client import ModbusTcpClient
 
 from hil import profile
-from integration.procs import Events, Process, read_journal, start_emulator, telemetry_endpoint
+from integration.procs import (
+    MARGIN_S,
+    RUN_S,
+    Events,
+    Process,
+    read_journal,
+    start_emulator,
+    telemetry_endpoint,
+)
 
 VALVES = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down")
 P = profile.load()
@@ -17,7 +25,7 @@ HOLDING = P.io.holding_registers
 
 
 def bridge_for(port, out, *extra):
-    return Process(["run", "--out", str(out), "--no-plots", "--timeout", "120",
+    return Process(["run", "--out", str(out), "--no-plots", "--timeout", str(RUN_S),
                     "--set", "station.start_emulator=false", "--set", f"modbus.port={port}",
                     "--set", 'lfd.demonstration="simulation"', *extra], "bridge",
                    log=out / "bridge.log")
@@ -85,7 +93,7 @@ def test_emulator_killed_and_restarted(tmp_path, procs):
     assert not any(coils(client)[v] for v in VALVES)
     events.put("hil/gantry1/command", "resume")
     events.wait_event(r"resume: home, then IMITATE", 5)
-    assert bridge.wait(120) == 0, "\n".join(bridge.lines[-20:])
+    assert bridge.wait(RUN_S + MARGIN_S) == 0, "\n".join(bridge.lines[-20:])
     client.close()
 
     _, records = read_journal(tmp_path / "journal.jsonl")

@@ -10,7 +10,7 @@ import time
 import zenoh
 
 from hil.telemetry import listening_locators, session_config
-from integration.procs import HIL, Process
+from integration.procs import HIL, MARGIN_S, RUN_S, Process
 
 SIMULATED = ["--set", 'lfd.demonstration="simulation"']
 
@@ -95,7 +95,7 @@ def test_a_router_killed_mid_run_costs_counted_samples_only(tmp_path):
         while not watcher.of("state") and time.monotonic() < deadline:
             time.sleep(0.1)
         assert watcher.of("state"), "telemetry did not resume on the restarted router"
-        assert bridge.wait(120) == 0, "\n".join(bridge.lines[-15:])
+        assert bridge.wait(RUN_S + MARGIN_S) == 0, "\n".join(bridge.lines[-15:])
     finally:
         bridge.stop()
         router.stop()

@@ -15,7 +15,15 @@ from pymodbus.client import ModbusTcpClient
 
 from hil import profile
 from hil.contract import FORCED_OFF, MAGNET
-from integration.procs import HIL, Events, Process, start_emulator, telemetry_endpoint
+from integration.procs import (
+    HIL,
+    MARGIN_S,
+    RUN_S,
+    Events,
+    Process,
+    start_emulator,
+    telemetry_endpoint,
+)
 
 P = profile.load()
 COILS = P.io.coils
@@ -24,7 +32,7 @@ SIMULATED = ["--set", 'lfd.demonstration="simulation"']
 
 
 def bridge_for(port, out, *extra, env=None):
-    return Process(["run", "--out", str(out), "--no-plots", "--timeout", "120",
+    return Process(["run", "--out", str(out), "--no-plots", "--timeout", str(RUN_S),
                     "--set", "station.start_emulator=false", "--set", f"modbus.port={port}",
                     *SIMULATED, *extra], "bridge", log=out / "bridge.log", env=env)
 
@@ -152,7 +160,7 @@ def test_bad_remote_commands_during_closed_loop_imitation_are_rejected(tmp_path,
     payloads = [b"target x=abc", b"target x=800", b"target y=-1", b"", os.urandom(10240)]
     for payload in payloads:
         events.put("hil/gantry1/command", payload)
-    assert bridge.wait(120) == 0, "\n".join(bridge.lines[-15:])
+    assert bridge.wait(RUN_S + MARGIN_S) == 0, "\n".join(bridge.lines[-15:])
     output = "\n".join(bridge.lines)
     assert "Traceback" not in output
     texts = [m["text"] for m in events.of("event") if m["text"].startswith("command rejected")]
@@ -195,7 +203,7 @@ def test_a_crash_inside_a_cycle_ends_the_run_safely_in_one_line(tmp_path, procs)
     client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
     client.connect()
     procs.append(client)
-    assert bridge.wait(120) == 1
+    assert bridge.wait(RUN_S + MARGIN_S) == 1
     out = "\n".join(bridge.lines)
     assert "Traceback" not in out
     last = bridge.lines[-1]
