@@ -24,7 +24,7 @@ vcan-vm: $(STAMP)
 	@if [ -e /sys/class/net/vcan0 ]; then \
 		$(PY) -m pytest -p no:cacheprovider -v -rs tests/vcan; \
 	else \
-		$(PY) -m tools.vcan_vm prepare && $(PY) -m tools.vcan_vm run; \
+		$(PY) -m hil_tools.vcan_vm prepare && $(PY) -m hil_tools.vcan_vm run; \
 	fi
 
 test: $(STAMP)

@@ -27,16 +27,17 @@ from __future__ import annotations
 import contextlib
 import logging
 import time
+from pathlib import Path
 from typing import Any
 
 import can
+from hil_devices.can_frames import DbcError, decode, load_dbc
+from hil_devices.plugins import CanConfig
 
-from devices.can_frames import DbcError, decode, load_dbc
 from hil.backoff import Backoff
-from hil.contract import MAGNET, OUTPUT_BITS
+from hil.contract import INPUT_BITS, MAGNET, OUTPUT_BITS
 from hil.device import Device, DeviceConfigurationError, DeviceOperationError
 from hil.image import InputImage, OutputImage
-from hil.profile import CanConfig
 from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, to_word
 
 # python-can's socketcand client logs a warning each time a TCP read ends inside a message,
@@ -87,9 +88,10 @@ def describe_error_frame(msg: can.Message) -> str:
 
 
 class CanDevice(Device):
-    def __init__(self, config: CanConfig, lengths: dict[str, float]) -> None:
+    def __init__(self, config: CanConfig, dbc: Path, lengths: dict[str, float]) -> None:
         super().__init__()
         self.config = config
+        self.dbc = dbc
         self.lengths = lengths
         self.bus: can.BusABC | None = None
         self.fault: str | None = None
@@ -105,7 +107,7 @@ class CanDevice(Device):
 
     def _on_configure(self) -> None:
         try:
-            self.db = load_dbc(self.config.dbc)
+            self.db = load_dbc(self.dbc)
         except DbcError as exc:
             raise DeviceConfigurationError(str(exc)) from None
         try:
@@ -114,7 +116,8 @@ class CanDevice(Device):
             self.command = self.db.get_message_by_name("VALVE_COMMAND")
             self.heartbeat = self.db.get_message_by_name("BRIDGE_HEARTBEAT")
         except KeyError as exc:
-            raise DeviceConfigurationError(f"{self.config.dbc}: no message {exc}") from None
+            raise DeviceConfigurationError(f"{self.dbc}: no message {exc}") from None
+        self.status = self._status_values()
         self.limits = {m.name: (self.config.feedback_stale_s
                                 if m.name in ("VALVE_FEEDBACK", "WORKPIECE")
                                 else self.config.stale_s) for m in self.rx.values()}
@@ -130,6 +133,16 @@ class CanDevice(Device):
                 if signal.name == "counter" and signal.byte_order == "little_endian":
                     counter = (signal.start, (1 << signal.length) - 1)
             self._rx_plan[m.frame_id] = (m.name, m.length, counter)
+
+    def _status_values(self) -> dict[str, int]:
+        """The transducers' status numbers by name, from the DBC's ``VAL_`` table."""
+        signal = self.db.get_message_by_name("X_TRANSDUCER").get_signal_by_name("status")
+        values = {str(name): int(number) for number, name in (signal.choices or {}).items()}
+        for needed in ("wire break", "sensor fault"):
+            if needed not in values:
+                raise DeviceConfigurationError(f"{self.dbc}: X_TRANSDUCER status has no value "
+                                               f"{needed!r} (VAL_ table)")
+        return values
 
     def _on_activate(self) -> None:
         self._open(time.monotonic())
@@ -274,19 +287,16 @@ class CanDevice(Device):
             t = v.get(name)
             if t is None:
                 words[f"{axis}_position"] = INVALID_WORD
-            elif t["status"] == 2:
+            elif t["status"] == self.status["wire break"]:
                 words[f"{axis}_position"] = S7_OVERFLOW
-            elif t["status"] == 3:
+            elif t["status"] == self.status["sensor fault"]:
                 words[f"{axis}_position"] = INVALID_WORD
             else:
                 raw = round(t["position"] / self.lengths[axis] * S7_NOMINAL)
                 words[f"{axis}_position"] = to_word(raw if raw <= S7_OVERSHOOT_MAX
                                                     else S7_OVERFLOW)
         inputs = v.get("STATION_INPUTS", {})
-        bits = {name: bool(inputs.get(name, 0)) for name in (
-            "joystick_x_plus", "joystick_x_minus", "joystick_y_plus", "joystick_y_minus",
-            "gripper_button", "x_at_min", "x_at_max", "y_at_min", "y_at_max", "z_up",
-            "z_down", "air_ok")}
+        bits = {name: bool(inputs.get(name, 0)) for name in INPUT_BITS}
         w = v.get("WORKPIECE", {})
         fb = v.get("VALVE_FEEDBACK", {})
         data = {"workpiece_x": to_word(round(w.get("workpiece_x", 0.0) * 10)),

@@ -29,12 +29,14 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
-from devices.modbus_tcp import (
+from hil_devices.modbus_tcp import (
     BUSY,
     ConnectionLost,
     ModbusExceptionResponse,
     ModbusTcpClient,
 )
+from hil_devices.plugins import IoMap, ModbusConfig
+
 from hil.backoff import Backoff
 from hil.contract import BRIDGE_WORDS
 from hil.device import (
@@ -44,7 +46,6 @@ from hil.device import (
     DeviceTimeoutError,
 )
 from hil.image import InputImage, OutputImage
-from hil.profile import IoMap, ModbusConfig
 
 MAX_TIMEOUTS = 3
 MAP_ERRORS = (2, 3)
@@ -94,10 +95,11 @@ class MapMismatch(DeviceOperationError):
 
 
 class S7ModbusDevice(Device):
-    def __init__(self, config: ModbusConfig, io: IoMap) -> None:
+    def __init__(self, config: ModbusConfig, io: IoMap, period_s: float) -> None:
         super().__init__()
         self.config = config
         self.io = io
+        self.budget_s = config.io_budget_s(period_s)
         self.client = ModbusTcpClient(config.host, config.port, config.unit_id,
                                       config.timeout_s)
         self.fault: str | None = None
@@ -210,7 +212,7 @@ class S7ModbusDevice(Device):
 
     def _start_budget(self) -> float:
         now = time.monotonic()
-        self._budget_end = now + self.config.io_budget_s / 2
+        self._budget_end = now + self.budget_s / 2
         return now
 
     def _read(self) -> InputImage:

@@ -1,13 +1,15 @@
-"""The ``hil`` command. Each subcommand lives in its own module and is imported when used."""
+"""The ``hil`` command. Each subcommand is a registered plug-in (``hil.commands`` entry points:
+a module with ``add_arguments(parser)`` and ``run(args) -> int``), imported when it is used."""
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import re
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
+from hil import plugins
 from hil.children import die_with_parent
 from hil.errors import UserError
 
@@ -19,37 +21,36 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-# subcommand -> (module, help). The module defines add_arguments(parser) and run(args) -> int.
-COMMANDS = {
-    "run": ("hil.run_cmd", "run the bridge: demonstration, learning, imitation"),
-    "replay": ("hil.replay_cmd", "re-run the program on a journal and confirm identical outputs"),
-    "watch": ("hil.watch_cmd", "subscribe to a station's telemetry and show the live values"),
-    "router": ("hil.router_cmd", "a Zenoh router for bridges and watchers on 127.0.0.1"),
-    "cascade": ("hil.cascade_cmd", "step a cascade of cells through patterns, print CSV"),
-    "paper": ("tools.paper", "reproduce the paper's tables and figures"),
-    "bench": ("tools.bench", "benchmarks that print measured figures"),
-    "emulate": ("tools.emulate", "run an emulated station: S7-1500 IO image or CAN nodes"),
-    "can-hub": ("tools.can_hub", "a socketcand-protocol CAN hub on 127.0.0.1"),
-    "soak": ("tools.soak", "the real-time process over and over, watching for leaks"),
-}
+def summary(module: Any) -> str:
+    """A command's help line: the first line of its module docstring."""
+    doc = (module.__doc__ or "").strip().splitlines()
+    return re.sub(r"^``hil [^`]*``:\s*", "", doc[0]).rstrip(".") if doc else ""
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str]) -> tuple[argparse.ArgumentParser, dict[str, Any]]:
+    """The parser; only the subcommand asked for is imported (help lists every one)."""
     parser = _Parser(prog="hil", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name, (module, help_text) in COMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
-        p.set_defaults(_module=module)
-        importlib.import_module(module).add_arguments(p)
-    return parser
+    wanted = next((a for a in argv if not a.startswith("-")), None)
+    loaded: dict[str, Any] = {}
+    for name, entry in sorted(plugins.commands().items()):
+        if wanted is not None and name != wanted:
+            sub.add_parser(name)
+            continue
+        module = entry.load()
+        loaded[name] = module
+        p = sub.add_parser(name, help=summary(module), description=summary(module))
+        module.add_arguments(p)
+    return parser, loaded
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser, loaded = build_parser(argv)
     args = parser.parse_args(argv)
     try:
-        result: int = importlib.import_module(args._module).run(args)
+        result: int = loaded[args.command].run(args)
     except UserError as exc:
         print(f"hil {args.command}: error: {exc}", file=sys.stderr)
         return 2

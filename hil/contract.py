@@ -11,9 +11,26 @@ magnet *as it was*, so that a workpiece being carried stays held whatever stops 
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Mapping
 
 AXES = ("x", "y")
+
+
+class Phase(enum.IntEnum):
+    """The process phase; also the ``lfd_phase`` word the bridge writes to the station, so the
+    HMI can prompt the tutor (DEMO_X: demonstrate X now)."""
+
+    IDLE = 0
+    HOME = 1
+    UNLEARN = 2
+    DEMO_X = 3
+    DEMO_Y = 4
+    SIMULATE = 5
+    IMITATE = 6
+    DONE = 7
+    FAULT = 8
+    HOLD = 9
 
 VALVE_OUTPUTS = ("x_extend", "x_retract", "y_extend", "y_retract")
 """The solenoids of the two 5/3 closed-centre valves (14 = extend, 12 = retract)."""

@@ -17,16 +17,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hil import fault_injection
+from hil import fault_injection, plugins
 from hil import profile as profile_mod
-from hil.children import LISTENING, Child
 from hil.commands import Inbox
 from hil.contract import SAFE_STATE
-from hil.cycle import RealClock, VirtualClock
+from hil.cycle import RealClock
 from hil.device import DeviceConfigurationError
 from hil.errors import UserError
 from hil.journal import Journal
 from hil.lfd import Phase, Program
+from hil.plugins import Opened, Started
 from hil.profile import Profile
 from hil.runtime import Runtime
 
@@ -66,51 +66,20 @@ def overrides(args: argparse.Namespace) -> list[str]:
     return result
 
 
-def emulator_command(kind: str, profile: Profile, overrides: list[str]) -> list[str]:
-    """``hil emulate KIND`` on the same profile and overrides as the bridge."""
-    command = ["emulate", kind, "--profile", str(profile.path)]
-    for item in overrides:
-        command += ["--set", item]
-    return command
-
-
-def start_device(profile: Profile, args: argparse.Namespace, extra: list[str],
-                 children: list[Child]) -> tuple[Profile, Any, Any, str]:
-    """The profile (helper ports filled in), the device, its clock, and where it is."""
-    if profile.device == "sim":
-        from devices.sim import SimDevice
-
-        device = SimDevice(profile)
-        return profile, device, VirtualClock(device.advance), "in-process plant, virtual time"
-    clock = RealClock(profile.cycle.spin_s)
-    if profile.device == "can":
-        from devices.can_bus import CanDevice
-
-        c = profile.can
-        if c.interface == "socketcand" and c.start_hub:
-            hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub")
-            children.append(hub)
-            extra.append(f"can.port={hub.ready.group(1)}")
+def open_station(profile: Profile, args: argparse.Namespace, extra: list[str],
+                 started: Started) -> tuple[Profile, Opened]:
+    """The emulator (if the profile starts one), then the device on it; the profile with what
+    the emulator reported (ports the OS chose) filled in."""
+    device = plugins.device(profile.device)
+    if profile.start_emulator and not device.emulated:
+        emulator = plugins.emulator(profile.emulator)
+        result = emulator.start(profile, extra)
+        started.children += result.children
+        started.label = result.label
+        if result.overrides:
+            extra += result.overrides
             profile = profile_mod.load(args.profile, extra)
-        if profile.start_emulator:
-            children.append(Child(emulator_command("can", profile, extra),
-                                  r"emulating the gantry's CAN nodes", "CAN emulator"))
-        where = f"CAN {c.interface} {c.channel}" + (
-            f" at {c.host}:{profile.can.port}" if c.interface == "socketcand" else "")
-        return profile, CanDevice(profile.can, profile.axes), clock, where
-    from devices.s7_modbus import S7ModbusDevice
-
-    if profile.start_emulator:
-        emulator = Child([*emulator_command("s7", profile, extra), "--port", "0"], LISTENING,
-                         "S7 emulator")
-        children.append(emulator)
-        extra.append(f"modbus.port={emulator.ready.group(1)}")
-        profile = profile_mod.load(args.profile, extra)
-        where = (f"S7 emulator (pid {emulator.pid}) on "
-                 f"{profile.modbus.host}:{profile.modbus.port}")
-    else:
-        where = f"S7 at {profile.modbus.host}:{profile.modbus.port}"
-    return profile, S7ModbusDevice(profile.modbus, profile.io), clock, where
+    return profile, device.open(profile)
 
 
 STOP_SIGNALS: dict[int, int] = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -174,11 +143,14 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
     say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
     out: Path = args.out
     prepare_out(out)
-    children: list[Child] = []
+    started = Started()
     telemetry = None
     device = None
     try:
-        profile, device, clock, where = start_device(profile, args, extra, children)
+        profile, opened = open_station(profile, args, extra, started)
+        device = opened.device
+        clock = opened.clock or RealClock(profile.cycle.spin_s)
+        where = f"{started.label} on {opened.address}" if started.label else opened.where
         stopper.check()
         try:
             device.configure()
@@ -222,10 +194,8 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
                        "crashed": runtime.crashed})
         (out / "summary.json").write_text(json.dumps(summary, indent=1))
         print_summary(summary, program, say)
-        if not args.no_plots and program.history["x"] and runtime.crashed is None:
-            from tools import run_plots
-
-            for path in run_plots.draw(out, program, summary):
+        if not args.no_plots and program.learning.history["x"] and runtime.crashed is None:
+            for path in plugins.draw_reports(out, program, summary):
                 say(f"wrote {path}")
         say(f"journal: {out / 'journal.jsonl'} ({journal.seq} cycles)")
     finally:
@@ -233,8 +203,7 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
             device.shutdown()
         if telemetry is not None:
             telemetry.close()
-        for child in reversed(children):
-            child.stop()
+        started.stop()
     return outcome(runtime, program, args.timeout, out)
 
 
@@ -250,8 +219,7 @@ def outcome(runtime: Runtime, program: Program, timeout_s: float, out: Path) -> 
         print(f"hil run: {runtime.stop_reason}; outputs left safe ({SAFE_STATE})",
               file=sys.stderr)
         return 143 if "SIGTERM" in runtime.stop_reason else 130
-    summary_done = program.imitation is not None and program.imitation.workpiece_mm is not None
-    if program.phase is Phase.DONE and summary_done:
+    if program.completed:
         return 0
     if program.phase is Phase.DONE:
         print("hil run: stopped by the operator before the imitation finished", file=sys.stderr)

@@ -25,13 +25,13 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 from hil.commands import Batch, Command, Fault, Inbox, Resume, Stop
-from hil.contract import made_safe
+from hil.contract import Phase, made_safe
 from hil.cycle import Clock, CycleStats, Samples, Schedule, Watchdog, WatchdogConfig
 from hil.fault_injection import Injection
 from hil.image import InputImage, OutputImage
 from hil.journal import Journal
-from hil.lfd import Program
-from hil.net import contradictions
+from hil.lfd.view import ProgramView
+from hil.profile import Profile
 from hil.telemetry import Telemetry
 
 MAX_REJECTION_EVENTS = 8
@@ -44,13 +44,40 @@ class IoDevice(Protocol):
     def write(self, outputs: OutputImage) -> None: ...
 
 
+class CycleProgram(Protocol):
+    """What the loop needs of a program (``hil.lfd.Program`` is one)."""
+
+    profile: Profile
+
+    @property
+    def phase(self) -> Phase: ...
+
+    @property
+    def fault(self) -> str | None: ...
+
+    @property
+    def done(self) -> bool: ...
+
+    @property
+    def events(self) -> list[tuple[int, str]]: ...
+
+    def step(self, inputs: InputImage, slot: int, commands: tuple[Command, ...] = ()
+             ) -> OutputImage: ...
+
+    def snapshot(self) -> dict[str, Any]: ...
+
+    def view(self) -> ProgramView: ...
+
+    def fail(self, reason: str) -> None: ...
+
+
 def safe(outputs: OutputImage) -> OutputImage:
     """The station contract's safe state; the magnet and the data words as they are."""
     return OutputImage(made_safe(outputs.bits), outputs.data)
 
 
 class Runtime:
-    def __init__(self, program: Program, device: IoDevice, clock: Clock, *,
+    def __init__(self, program: CycleProgram, device: IoDevice, clock: Clock, *,
                  journal: Journal | None = None, telemetry: Telemetry | None = None,
                  inbox: Inbox | None = None, progress: Callable[[str], None] | None = None,
                  injection: Injection | None = None) -> None:
@@ -251,32 +278,17 @@ class Runtime:
         self._report_events()
         if slot % self.state_every == 0 and self.telemetry is not None:
             t0 = time.perf_counter()
-            cx, cy = program.cascades["x"], program.cascades["y"]
-            self.telemetry.publish("state", (
-                slot, program.phase.name, program.fault, inputs.ok, program.positions["x"],
-                program.positions["y"], outputs.bits, cx.inputs, cx.outputs, cy.inputs,
-                cy.outputs), self._encode_state)
+            self.telemetry.publish("state", (program.view(), inputs.ok, outputs.bits),
+                                   self._encode_state)
             self.publish_cost.add(time.perf_counter() - t0)
         if slot % self.stats_every == 0:
             self._publish_stats()
 
-    def _encode_state(self, sample: tuple[Any, ...]) -> dict[str, Any]:
-        """Runs on the publisher thread: the state sample as JSON types."""
-        slot, phase, fault, ok, px, py, bits, ux, sx, uy, sy = sample
-        cascades = self.program.cascades
-        return {
-            "slot": slot,
-            "t_s": slot * self.period,
-            "phase": phase,
-            "fault": fault,
-            "device_ok": ok,
-            "position_mm": {a: (None if p is None or not p.usable else p.mm)
-                            for a, p in (("x", px), ("y", py))},
-            "outputs": bits,
-            "mu_e": {"x": sx, "y": sy},
-            "mu_ctr": {"x": contradictions(cascades["x"].coefficients, ux, sx),
-                       "y": contradictions(cascades["y"].coefficients, uy, sy)},
-        }
+    def _encode_state(self, sample: tuple[ProgramView, bool, dict[str, bool]]
+                      ) -> dict[str, Any]:
+        """Runs on the publisher thread."""
+        view, ok, bits = sample
+        return view.to_json(self.period, ok, bits)
 
     def _publish_stats(self) -> None:
         report: dict[str, Any] = dict(self.stats.report(self.schedule))

@@ -7,8 +7,9 @@ from fractions import Fraction
 from pathlib import Path
 
 from conftest import eq8
+from hil_tools.station.in_process import SimDevice
+from tables import plant
 
-from devices.sim import SimDevice
 from hil import profile
 from hil.cycle import VirtualClock
 from hil.image import InputImage, OutputImage
@@ -76,7 +77,7 @@ def workpiece_bound_mm(p) -> float:
     band + hysteresis + 4 sigma / sqrt(n) of the target: 4.81 mm for the default profile. The
     bound kept here is the looser band + 4 sigma of a single reading (5.2 mm), which also
     leaves room for the creep of a pneumatic axis after it stopped."""
-    sigma = max(p.plant.x.noise_mm, p.plant.y.noise_mm)
+    sigma = max(plant(p).x.noise_mm, plant(p).y.noise_mm)
     n = max(1, round(p.lfd.settle_s / p.cycle.period_s))
     assert p.lfd.band_hysteresis_mm + 4 * sigma / n ** 0.5 <= 4 * sigma
     return p.lfd.band_mm + 4 * sigma

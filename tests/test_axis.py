@@ -5,10 +5,11 @@ from collections import deque
 
 import numpy as np
 import pytest
+from hil_tools.station.plant import Axis
+from tables import plant
 
 from hil import profile
 from hil.axis import AxisTracker, Positioner, PositionerConfig, valve_command
-from tools.gantry import Axis
 
 CONFIG = PositionerConfig(band_mm=4.0, hysteresis_mm=0.5, stop_time_s=0.06, pulse_below_mm=15.0,
                           min_pulse=2, max_pulse=10)
@@ -72,8 +73,8 @@ def closed_loop(control, start_mm, target_mm, dead_cycles, cycles=600, seed=3):
     """The plant's X axis under ``control(target, tracker) -> command`` at 10 ms, with a
     fieldbus's dead time: each reading ``dead_cycles`` old and each command applied as late.
     Returns the readings and the commands, one per cycle."""
-    cfg = profile.load().plant.x
-    axis = Axis(cfg, x=start_mm)
+    cfg = plant(profile.load()).x
+    axis = Axis(cfg, 700.0, x=start_mm)
     axis.anchor = start_mm
     rng = np.random.default_rng(seed)
     tracker = AxisTracker(0.01, 15)

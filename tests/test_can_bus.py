@@ -6,11 +6,12 @@ import time
 import can
 import cantools
 import pytest
+from hil_devices.can_bus import CanDevice
+from hil_tools.can_emulator import CanEmulator
+from tables import can_config, can_nodes
 
-from devices.can_bus import CanDevice
 from hil import profile
 from hil.s7_analog import S7_NOMINAL, to_signed
-from tools.can_emulator import CanEmulator
 
 _channels = itertools.count()
 
@@ -21,10 +22,10 @@ def setup():
     p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
                      ['can.interface="virtual"', f'can.channel="{channel}"'])
     node = can.Bus(interface="virtual", channel=channel)
-    device = CanDevice(p.can, p.axes)
+    device = CanDevice(can_config(p), p.file(can_config(p).dbc), p.axes)
     device.configure()
     device.activate()
-    db = cantools.database.load_file(str(p.can.dbc))
+    db = cantools.database.load_file(str(p.file(can_config(p).dbc)))
     yield p, device, node, db
     device.shutdown()
     node.shutdown()
@@ -120,7 +121,7 @@ def test_a_silent_node_is_named(setup):
     p, device, node, db = setup
     healthy(node, db)
     assert device.read().ok
-    time.sleep(p.can.stale_s + 0.02)
+    time.sleep(can_config(p).stale_s + 0.02)
     send(node, db, "Y_TRANSDUCER", position=1.0)
     send(node, db, "STATION_INPUTS", air_ok=1)
     image = device.read()
@@ -172,7 +173,7 @@ def test_unreadable_dbc_is_a_configuration_error(tmp_path):
     bad.write_text("BO_ this is not a dbc")
     p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
                      ['can.interface="virtual"', f'can.dbc="{bad}"'])
-    device = CanDevice(p.can, p.axes)
+    device = CanDevice(can_config(p), p.file(can_config(p).dbc), p.axes)
     with pytest.raises(DeviceConfigurationError, match=r"bad\.dbc"):
         device.configure()
 
@@ -183,7 +184,7 @@ def test_valve_terminal_drops_without_commands():
                      ['can.interface="virtual"', f'can.channel="{channel}"'])
     emulator_bus = can.Bus(interface="virtual", channel=channel)
     bridge = can.Bus(interface="virtual", channel=channel)
-    db = cantools.database.load_file(str(p.can.dbc))
+    db = cantools.database.load_file(str(p.file(can_config(p).dbc)))
     emulator = CanEmulator(p, emulator_bus)
     try:
         for beat in range(1, 6):  # heartbeat and a command every 10 ms
@@ -192,7 +193,7 @@ def test_valve_terminal_drops_without_commands():
             emulator.run(lambda: False, duration_s=0.01)
         assert emulator.station.output_bits()["x_extend"]
         send(bridge, db, "BRIDGE_HEARTBEAT", heartbeat=99)
-        emulator.run(lambda: False, duration_s=p.can.valve_timeout_s + 0.05)  # no command
+        emulator.run(lambda: False, duration_s=can_nodes(p).valve_timeout_s + 0.05)  # no command
         assert not emulator.station.output_bits()["x_extend"]
         feedback = [f for f in iter(lambda: bridge.recv(timeout=0), None)
                     if f.arbitration_id == 0x281]

@@ -3,6 +3,7 @@
 import pytest
 
 from hil import profile
+from hil.contract import BRIDGE_WORDS, INPUT_BITS
 from hil.cycle import RealClock, Samples, Schedule, VirtualClock, Watchdog, WatchdogConfig
 from hil.image import InputImage, OutputImage
 from hil.lfd import Program
@@ -85,9 +86,9 @@ class SlowDevice:
 
 
 def station_image():
-    bits = {n: False for n in profile.REQUIRED_SIGNALS["discrete_inputs"]}
+    bits = dict.fromkeys(INPUT_BITS, False)
     bits.update(x_at_min=True, y_at_min=True, z_up=True, air_ok=True)
-    data = dict.fromkeys(profile.REQUIRED_SIGNALS["holding_registers"], 0)
+    data = dict.fromkeys(BRIDGE_WORDS, 0)
     return InputImage(bits, {"x_position": 0, "y_position": 0}, data)
 
 

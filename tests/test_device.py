@@ -1,8 +1,8 @@
 """The device lifecycle: no reads or writes outside ACTIVE, shutdown safe in any state, twice."""
 
 import pytest
+from hil_tools.station.in_process import SimDevice
 
-from devices.sim import SimDevice
 from hil import profile
 from hil.device import Device, DeviceStateError, State
 from hil.image import InputImage, OutputImage

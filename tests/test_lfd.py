@@ -29,7 +29,7 @@ def test_the_paper_process_in_order(teleop):
 def test_learned_states_follow_eq8_from_the_demonstrated_patterns(teleop):
     program, *_ = teleop
     for axis in ("x", "y"):
-        history, patterns = program.history[axis], program.patterns[axis]
+        history, patterns = program.learning.history[axis], program.learning.patterns[axis]
         assert len(patterns) >= 5
         assert all(0.0 <= p <= 1.0 for p in patterns)
         # row 0 is the unlearned state: every cell within the unlearn tolerance of 0
@@ -41,27 +41,27 @@ def test_learned_states_follow_eq8_from_the_demonstrated_patterns(teleop):
 
 def test_patterns_are_the_stroke_readings_clamped(teleop):
     program, *_ = teleop
-    overshoots = [s for s in program.strokes if s.fraction > 1.0]
+    overshoots = [s for s in program.teleoperation.strokes if s.fraction > 1.0]
     assert overshoots, "the tutor's strokes should overshoot now and then"
-    for s in program.strokes:
+    for s in program.teleoperation.strokes:
         assert s.pattern == min(1.0, s.fraction)
         assert s.clamped == (s.fraction > 1.0)
     # the count also holds the unlearning readings below 0 (noise at home)
-    assert program.clamped_patterns >= len(overshoots)
-    assert any(s.fraction < 0.97 for s in program.strokes)  # and some are short
+    assert program.learning.clamped_patterns >= len(overshoots)
+    assert any(s.fraction < 0.97 for s in program.teleoperation.strokes)  # and some are short
 
 
 def test_training_stopped_when_every_cell_signalled(teleop):
     program, *_ = teleop
     tol = program.cfg.learned_tolerance
     for axis in ("x", "y"):
-        last, before = program.history[axis][-1], program.history[axis][-2]
-        pattern = program.patterns[axis][-1]
+        last, before = program.learning.history[axis][-1], program.learning.history[axis][-2]
+        pattern = program.learning.patterns[axis][-1]
         assert all(abs(v - pattern) <= tol for v in last)
         assert all(abs(v - b) <= tol for v, b in zip(last, before, strict=True))
         # and it had not been reached one stroke earlier
-        previous = program.patterns[axis][-2]
-        earlier = program.history[axis][-3]
+        previous = program.learning.patterns[axis][-2]
+        earlier = program.learning.history[axis][-3]
         assert not (all(abs(v - previous) <= tol for v in before)
                     and all(abs(v - e) <= tol for v, e in zip(before, earlier, strict=True)))
 
@@ -83,7 +83,7 @@ def test_imitation_reaches_every_transition_state_within_the_bound(teleop):
 
 def test_the_selected_trajectory_is_the_paper_default(teleop):
     program, *_ = teleop
-    t = program.selected()
+    t = program.learning.selected()
     assert (t.x_cell, t.y_cell) == ("k21", "k14")
     assert program.summary()["classes"][t.name] == "high"
 
@@ -91,14 +91,14 @@ def test_the_selected_trajectory_is_the_paper_default(teleop):
 def test_simulated_demonstration_is_the_papers_table(tmp_path):
     program, *_ = run_virtual(['lfd.demonstration="simulation"'])
     assert phases(program) == ["HOME", "UNLEARN", "SIMULATE", "HOME", "IMITATE", "DONE"]
-    x = program.history["x"]
+    x = program.learning.history["x"]
     assert len(x) == 12
     # rows 1..11 are Eq. (8) from the unlearned row with pattern 1 (Table 3's process)
     ref = eq8_history(x[0], [1.0] * 11)
     assert max(abs(float(r) - v) for row, rr in zip(x, ref, strict=True)
                for v, r in zip(row, rr, strict=True)) < 1e-12
     assert x[2][0] == pytest.approx(0.75, abs=1e-3)  # Section 5.3: third state x = 0.75
-    assert program.history["y"][2][3] == pytest.approx(0.1875, abs=1e-3)  # y = 0.1875
+    assert program.learning.history["y"][2][3] == pytest.approx(0.1875, abs=1e-3)  # y = 0.1875
 
 
 def test_closed_loop_imitation_survives_a_push_and_a_new_target():
@@ -107,7 +107,7 @@ def test_closed_loop_imitation_survives_a_push_and_a_new_target():
     def hook(rt):
         p, st = rt.program, rt.device.device.station
         im = p.imitation
-        if im is not None and im.step == "move" and im.n == 3 and "push" not in pushed:
+        if im is not None and im.step.value == "move" and im.n == 3 and "push" not in pushed:
             pushed["push"] = st.plant.x.x
             st.plant.x.displace(-150.0)  # someone shoves the carriage back
             rt.pending.append(Target("x", 520.0))  # and the operator moves the goal
@@ -119,7 +119,7 @@ def test_closed_loop_imitation_survives_a_push_and_a_new_target():
     bound = workpiece_bound_mm(program.profile)
     wx, wy = program.summary()["workpiece_mm"]
     assert abs(wx - 520.0) <= bound
-    assert abs(wy - program.goal["y"] * 500.0) <= bound
+    assert abs(wy - program.imitation.strategy.goal["y"] * 500.0) <= bound
     # every state after the push is Eq. (8) of cell k21 (lF = 1, fed by the goal pattern)
     # applied to where the axis really was: (520 + measured) / 2; the last one is the goal
     results = program.imitation.results
@@ -133,7 +133,7 @@ def test_closed_loop_imitation_survives_a_push_and_a_new_target():
 def test_replay_mode_does_not_recompute_after_a_push():
     def hook(rt):
         im = rt.program.imitation
-        if im is not None and im.step == "move" and im.n == 3 and not hasattr(hook, "done"):
+        if im is not None and im.step.value == "move" and im.n == 3 and not hasattr(hook, "done"):
             hook.done = True
             rt.device.device.station.plant.x.displace(-150.0)
 

@@ -5,19 +5,7 @@ skipped, named and counted with the good reply behind it still decoded."""
 import socket
 
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-from modbus_fakes import FakePlc, exception_reply, frame, good_reply
-from pymodbus.framer import FramerSocket
-from pymodbus.pdu import DecodePDU
-from pymodbus.pdu.bit_message import ReadDiscreteInputsRequest, WriteMultipleCoilsRequest
-from pymodbus.pdu.register_message import (
-    ReadInputRegistersRequest,
-    ReadInputRegistersResponse,
-    WriteMultipleRegistersRequest,
-)
-
-from devices.modbus_tcp import (
+from hil_devices.modbus_tcp import (
     ConnectionLost,
     ModbusExceptionResponse,
     ModbusTcpClient,
@@ -30,6 +18,18 @@ from devices.modbus_tcp import (
     write_coils_request,
     write_registers_request,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from modbus_fakes import FakePlc, exception_reply, frame, good_reply
+from pymodbus.framer import FramerSocket
+from pymodbus.pdu import DecodePDU
+from pymodbus.pdu.bit_message import ReadDiscreteInputsRequest, WriteMultipleCoilsRequest
+from pymodbus.pdu.register_message import (
+    ReadInputRegistersRequest,
+    ReadInputRegistersResponse,
+    WriteMultipleRegistersRequest,
+)
+
 from hil.device import DeviceTimeoutError
 
 

@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from tools import paper, paper_figures
+from hil_tools import paper, paper_figures
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from tables import modbus, plant
 
 from hil import profile
 from hil.profile import DEFAULT_PROFILE, PROFILE_DIR, ProfileError
@@ -16,7 +17,8 @@ SHIPPED = sorted(PROFILE_DIR.glob("*.toml"))
 def test_shipped_profiles_load(path):
     p = profile.load(path)
     assert p.station
-    assert p.cycle.period_s > p.modbus.timeout_s
+    if p.device == "modbus":
+        assert p.cycle.period_s > modbus(p).timeout_s
 
 
 def test_default_profile_is_the_emulated_gantry():
@@ -69,7 +71,7 @@ def test_not_toml_and_missing_file(tmp_path):
 
 def test_overrides_are_validated_like_the_file():
     p = profile.load(overrides=["lfd.imitation=closed_loop", "plant.seed=7"])
-    assert p.lfd.imitation == "closed_loop" and p.plant.seed == 7
+    assert p.lfd.imitation == "closed_loop" and plant(p).seed == 7
     with pytest.raises(ProfileError, match=r"key cycle\.period_ms: -1 is outside"):
         profile.load(overrides=["cycle.period_ms=-1"])
     with pytest.raises(ProfileError, match=r"expected KEY\.PATH=VALUE"):

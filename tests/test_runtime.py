@@ -3,6 +3,7 @@ cycle, puts the program in FAULT naming it, journals it and ends the run; reject
 events, never exceptions."""
 
 import pytest
+from hil_tools.station.plc import Station
 from lfd_helpers import VALVES, Recorder
 
 from hil import profile
@@ -13,12 +14,11 @@ from hil.fault_injection import Injection
 from hil.journal import Journal, read
 from hil.lfd import Phase, Program
 from hil.runtime import Runtime
-from tools.station import Station
 
 
 def run_with(injection=None, overrides=(), tmp_path=None, inbox=None, hook=None, max_s=120,
              progress=None):
-    from devices.sim import SimDevice
+    from hil_tools.station.in_process import SimDevice
 
     p = profile.load(overrides=['lfd.demonstration="simulation"', *overrides])
     device = SimDevice(p)
@@ -105,7 +105,7 @@ def test_a_stop_stops_even_behind_a_burst():
     rt, _recorder, _ = run_with(inbox=inbox, hook=hook)
     assert rt.program.phase is Phase.DONE
     assert any("stopped by the operator" in t for _, t in rt.program.events)
-    assert rt.program.imitation.workpiece_mm is None  # it stopped before the put-down
+    assert not rt.program.imitation.put_down  # it stopped before the put-down
     assert rt.commands_dropped > 0
 
 

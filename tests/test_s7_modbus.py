@@ -7,9 +7,10 @@ import struct
 import time
 
 import pytest
+from hil_devices.s7_modbus import MAX_TIMEOUTS, S7ModbusDevice
 from modbus_fakes import CLOSE, FakePlc, exception_reply, good_reply
+from tables import io, modbus
 
-from devices.s7_modbus import MAX_TIMEOUTS, S7ModbusDevice
 from hil import profile
 from hil.contract import FORCED_OFF, MAGNET
 from hil.device import DeviceConfigurationError
@@ -23,7 +24,7 @@ def device_for(server, *extra):
                                 "modbus.timeout_ms=20", "modbus.io_budget_ms=45",
                                 "modbus.reconnect_delay_ms=20",
                                 "modbus.reconnect_delay_max_ms=160", *extra])
-    d = S7ModbusDevice(p.modbus, p.io)
+    d = S7ModbusDevice(modbus(p), io(p), p.cycle.period_s)
     d.configure()
     return d, p
 
@@ -181,7 +182,7 @@ def test_busy_is_asked_again_within_the_budget(plc):
                 good_reply(req)]
 
     server = plc(script)
-    d, _ = device_for(server)
+    d, _ = device_for(server, "modbus.timeout_ms=5")  # two retries fit in 22.5 ms
     d.activate()
     image = d.read()
     assert image.ok, image.fault
@@ -234,7 +235,7 @@ def test_a_magnet_never_commanded_is_not_touched_at_deactivate(plc):
     d.deactivate()
     writes = coil_writes(server)
     assert writes == [(0, [False] * len(FORCED_OFF))]
-    assert p.io.coils[MAGNET] not in range(0, len(FORCED_OFF))
+    assert io(p).coils[MAGNET] not in range(0, len(FORCED_OFF))
 
 
 def test_safe_state_over_a_fresh_connection_when_the_old_one_is_gone(plc):

@@ -1,12 +1,13 @@
 """The emulated station: plant dynamics, transducer, PLC watchdog, tutor, determinism."""
 
 import pytest
+from hil_tools.station.plant import Outputs, Plant, stopping_distance
+from hil_tools.station.plc import Station
+from tables import plant as plant_of
 
 from hil import profile
 from hil.lfd import Phase
 from hil.s7_analog import S7_NOMINAL, to_signed
-from tools.gantry import Outputs, Plant, stopping_distance
-from tools.station import Station
 
 
 @pytest.fixture
@@ -26,7 +27,7 @@ def run_until(plant, condition, limit_s=5.0):
 def test_full_stroke_takes_one_to_two_seconds(cfg):
     """The issue's "a stroke in roughly 1-2 s", from the profile's parameters."""
     for axis in ("x", "y"):
-        plant = Plant(cfg.plant)
+        plant = Plant(plant_of(cfg), cfg.axes)
         plant.apply(Outputs(**{f"{axis}_extend": True}))
         a = getattr(plant, axis)
         t = run_until(plant, lambda a=a: a.at_max)
@@ -35,7 +36,7 @@ def test_full_stroke_takes_one_to_two_seconds(cfg):
 
 
 def test_closing_the_valve_overshoots_and_settles_past_the_closing_point(cfg):
-    plant = Plant(cfg.plant)
+    plant = Plant(plant_of(cfg), cfg.axes)
     plant.apply(Outputs(x_extend=True))
     run_until(plant, lambda: plant.x.x >= 300)
     closed_at = plant.x.x
@@ -47,11 +48,11 @@ def test_closing_the_valve_overshoots_and_settles_past_the_closing_point(cfg):
     assert peak > closed_at + 10  # the air keeps pushing after the valve is told to close
     assert closed_at < plant.x.x <= peak  # and it settles past where it was closed
     assert plant.x.v == 0.0
-    assert stopping_distance(cfg.plant.x, cfg.plant.step_s) > 10
+    assert stopping_distance(plant_of(cfg).x, plant_of(cfg).step_s) > 10
 
 
 def test_transducer_words(cfg):
-    plant = Plant(cfg.plant)
+    plant = Plant(plant_of(cfg), cfg.axes)
     plant.x.displace(700.0)
     raws = []
     for _ in range(200):
@@ -66,7 +67,7 @@ def test_transducer_words(cfg):
 
 def test_same_seed_same_run(cfg):
     def readings(seed):
-        p = Plant(profile.load(overrides=[f"plant.seed={seed}"]).plant)
+        p = Plant(plant_of(q := profile.load(overrides=[f"plant.seed={seed}"])), q.axes)
         p.apply(Outputs(x_extend=True, y_extend=True))
         out = []
         for _ in range(500):
@@ -84,7 +85,7 @@ def test_plc_watchdog_drops_the_valves_and_keeps_the_magnet(cfg):
     st.command({"x_extend": True, "magnet": True})
     st.step()
     assert st.outputs().x_extend and st.outputs().magnet
-    steps = int(cfg.plant.watchdog_s / cfg.plant.step_s) + 2
+    steps = int(plant_of(cfg).watchdog_s / plant_of(cfg).step_s) + 2
     for _ in range(steps):
         st.step()
     assert not st.outputs().x_extend and st.outputs().magnet

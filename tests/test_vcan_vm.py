@@ -2,7 +2,7 @@
 
 import gzip
 
-from tools.vcan_vm import INIT, cpio_newc, module_order
+from hil_tools.vcan_vm import INIT, cpio_newc, module_order
 
 
 def parse_newc(data: bytes):

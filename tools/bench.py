@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
-BENCHES = {"cells": "tools.bench_cells", "cycle": "tools.bench_cycle", "can": "tools.bench_can"}
+BENCHES = {"cells": "hil_tools.bench_cells", "cycle": "hil_tools.bench_cycle",
+           "can": "hil_tools.bench_can"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

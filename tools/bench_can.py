@@ -22,9 +22,10 @@ from typing import Any
 
 import can
 import numpy as np
+from hil_devices.can_bus import CanDevice, bus_filters
+from hil_devices.can_frames import load_dbc
+from hil_devices.plugins import CanConfig
 
-from devices.can_bus import CanDevice, bus_filters
-from devices.can_frames import load_dbc
 from hil import profile as profile_mod
 from hil.children import LISTENING, Child
 
@@ -37,7 +38,7 @@ bus of 2000 frames a second."""
 def sender(port: int, rate_hz: float, duration_s: float) -> None:
     """Send the station's frames round robin at ``rate_hz`` (runs in its own process)."""
     config = profile_mod.load(profile_mod.PROFILE_DIR / "gantry-can-emulated.toml")
-    db = load_dbc(config.can.dbc)
+    db = load_dbc(config.file(config.section("can", CanConfig).dbc))
     names = ["X_TRANSDUCER", "Y_TRANSDUCER", "STATION_INPUTS", "WORKPIECE", "VALVE_FEEDBACK"]
     frames = []
     for k in range(16):
@@ -77,16 +78,17 @@ def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
         config = profile_mod.load(profile_mod.PROFILE_DIR / "gantry-can-emulated.toml",
                                   [f"can.port={port}", "can.stale_ms=1000",
                                    "can.feedback_stale_ms=1000"])
-        device = CanDevice(config.can, config.axes)
+        can_config = config.section("can", CanConfig)
+        device = CanDevice(can_config, config.file(can_config.dbc), config.axes)
         device.configure()
         device.activate()
         raw = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=port,
                       tcp_tune=True, can_filters=bus_filters())  # the driver's filters too
         decoding = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1", port=port,
                            tcp_tune=True, can_filters=bus_filters())
-        db = load_dbc(config.can.dbc)
+        db = load_dbc(config.file(config.section("can", CanConfig).dbc))
         time.sleep(0.2)
-        send = subprocess.Popen([sys.executable, "-m", "tools.bench_can", "--send", str(port),
+        send = subprocess.Popen([sys.executable, "-m", "hil_tools.bench_can", "--send", str(port),
                                  str(rate_hz), str(duration + 1.0)])
         time.sleep(0.5)
         driver_t: list[float] = []

@@ -29,10 +29,12 @@ import time
 from typing import Any
 
 import numpy as np
+from hil_devices.plugins import IoMap, ModbusConfig
+from hil_devices.s7_modbus import S7ModbusDevice
 
-from devices.s7_modbus import S7ModbusDevice
 from hil import profile as profile_mod
 from hil.children import LISTENING, Child
+from hil.contract import OUTPUT_BITS
 from hil.cycle import RealClock, Schedule
 from hil.image import OutputImage
 from hil.net import figure9_network
@@ -148,12 +150,13 @@ class PymodbusClient:
 
 
 def io_comparison(cycles: int) -> dict[str, Any]:
-    profile = profile_mod.load()
+    profile_mod.load()
     emulator = Child(["emulate", "s7", "--port", "0"], LISTENING, "S7 emulator")
     try:
         port = int(emulator.ready.group(1))
         config = profile_mod.load(overrides=[f"modbus.port={port}", "modbus.timeout_ms=4"])
-        device = S7ModbusDevice(config.modbus, config.io)
+        modbus = config.section("modbus", ModbusConfig)
+        device = S7ModbusDevice(modbus, config.section("io", IoMap), config.cycle.period_s)
         device.configure()
         device.activate()
         raw = RawClient(port)
@@ -162,7 +165,7 @@ def io_comparison(cycles: int) -> dict[str, Any]:
                  device.ir.count), "hr": (device.hr.start, device.hr.count),
                  "hr_out": (device.hr_out.start, device.hr_out.count),
                  "coils": (device.coils.start, device.coils.count)}
-        outputs = OutputImage(dict.fromkeys(profile.io.coils, False),
+        outputs = OutputImage(dict.fromkeys(OUTPUT_BITS, False),
                               {"heartbeat": 1, "lfd_phase": 0})
         driver_t: list[float] = []
         raw_t: list[float] = []
@@ -209,15 +212,13 @@ def publish_cost(period: float, cycles: int) -> dict[str, float]:
     clock = RealClock()
     schedule = Schedule(period, clock.now() + period)
     costs: list[float] = []
-    cx, cy = program.cascades["x"], program.cascades["y"]
-    bits = dict.fromkeys(profile.io.coils, False)
+    bits = dict.fromkeys(OUTPUT_BITS, False)
     try:
-        for slot in range(cycles):
+        for _slot in range(cycles):
             clock.wait_until(schedule.deadline())
             work()
             t0 = time.perf_counter()
-            telemetry.publish("state", (slot, "BENCH", None, True, None, None, bits, cx.inputs,
-                                        cx.outputs, cy.inputs, cy.outputs), lambda s: {"s": 0})
+            telemetry.publish("state", (program.view(), True, bits), lambda s: {"s": 0})
             costs.append(time.perf_counter() - t0)
             telemetry.flush()
             schedule.finish(clock.now())

@@ -14,26 +14,47 @@ from __future__ import annotations
 import argparse
 import signal
 import time
-from typing import Any
+from typing import Any, cast
 
 import can
+import cantools
+from hil_tools.plugins import CanNodesConfig
+from hil_tools.station.plc import Station
 
-from devices.can_bus import open_bus
-from devices.can_frames import decode, load_dbc
 from hil import profile as profile_mod
+from hil.errors import UserError
 from hil.profile import Profile
-from tools.station import Station
 
 MAX_CATCH_UP_STEPS = 500
-STATUS_OK, STATUS_OVERSHOOT, STATUS_WIRE_BREAK = 0, 1, 2
+
+
+def open_bus(config: CanNodesConfig) -> can.BusABC:
+    """The nodes' own bus (the same table as the bridge's driver reads, their own code)."""
+    kwargs: dict[str, Any] = dict(config.options)
+    if config.interface == "socketcand":
+        kwargs.update(host=config.host, port=config.port)
+    return can.Bus(interface=config.interface, channel=config.channel, **kwargs)
+
+
+def load_database(path: str) -> cantools.database.can.Database:
+    try:
+        db = cantools.database.load_file(path)
+    except Exception as exc:  # cantools raises its own assortment for a broken file
+        raise UserError(f"{path}: not a usable DBC file ({exc})") from None
+    if not isinstance(db, cantools.database.can.Database):
+        raise UserError(f"{path}: not a CAN database")
+    return db
 
 
 class CanEmulator:
     def __init__(self, profile: Profile, bus: can.BusABC) -> None:
         self.profile = profile
         self.bus = bus
-        self.station = Station(profile, command_timeout_s=profile.can.valve_timeout_s)
-        self.db = load_dbc(profile.can.dbc)
+        self.nodes = nodes = profile.section("can", CanNodesConfig)
+        self.station = Station(profile, command_timeout_s=nodes.valve_timeout_s)
+        self.db = load_database(str(profile.file(nodes.dbc)))
+        status = self.db.get_message_by_name("X_TRANSDUCER").get_signal_by_name("status")
+        self.status = {str(name): int(number) for number, name in (status.choices or {}).items()}
         self.msg = {m.name: m for m in self.db.messages}
         self.by_id = {m.frame_id: m for m in self.db.messages}
         self.silent: set[str] = set()
@@ -42,7 +63,7 @@ class CanEmulator:
         self.received = 0
         self.rejected = 0
         self.send_errors = 0
-        period = profile.can.transducer_period_s
+        period = nodes.transducer_period_s
         self.schedule: list[tuple[str, float]] = [
             ("X_TRANSDUCER", period), ("Y_TRANSDUCER", period), ("STATION_INPUTS", period),
             ("VALVE_FEEDBACK", 2 * period), ("WORKPIECE", 4 * period)]
@@ -53,7 +74,7 @@ class CanEmulator:
         if m is None or frame.is_error_frame or len(frame.data) != m.length:
             self.rejected += 1
             return
-        values = decode(m, bytes(frame.data))
+        values = cast(dict[str, float], m.decode(bytes(frame.data), decode_choices=False))
         self.received += 1
         st = self.station
         if m.name == "VALVE_COMMAND":
@@ -72,9 +93,9 @@ class CanEmulator:
         if name in ("X_TRANSDUCER", "Y_TRANSDUCER"):
             axis = plant.x if name == "X_TRANSDUCER" else plant.y
             noise = plant.noise[0 if name == "X_TRANSDUCER" else 1] * axis.cfg.noise_mm
-            position = min(max(axis.x + noise, -50.0), axis.cfg.length_mm + 100)
-            status = STATUS_WIRE_BREAK if axis.wire_break else (
-                STATUS_OVERSHOOT if position > axis.cfg.length_mm else STATUS_OK)
+            position = min(max(axis.x + noise, -50.0), axis.length_mm + 100)
+            status = self.status["wire break" if axis.wire_break else
+                                 "overshoot" if position > axis.length_mm else "ok"]
             return {"position": round(position, 2), "status": status}
         if name == "STATION_INPUTS":
             return {k: int(v) for k, v in st.input_bits().items()}
@@ -105,7 +126,7 @@ class CanEmulator:
                 self.send_errors += 1
 
     def run(self, stop: Any, duration_s: float | None = None) -> None:
-        dt = self.profile.plant.step_s
+        dt = self.station.config.step_s
         t0 = time.monotonic()
         done = 0
         while not stop() and (duration_s is None or time.monotonic() - t0 < duration_s):
@@ -138,10 +159,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from hil.errors import UserError
-
     profile = profile_mod.load(args.profile, args.set)
-    c = profile.can
+    if ("can", CanNodesConfig) not in profile.tables:
+        raise UserError(f"{profile.path}: no [can] table: which bus are the nodes on?")
+    c = profile.section("can", CanNodesConfig)
     try:
         bus = open_bus(c)
     except (can.CanError, OSError, ValueError) as exc:

@@ -32,8 +32,9 @@ import contextlib
 import socket
 import time
 
+from hil_tools import serving
+
 from hil.errors import UserError
-from tools import serving
 
 GRACE_S = 0.05
 MAX_LINE = 256

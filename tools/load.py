@@ -1,4 +1,4 @@
-"""A busy machine on purpose: ``python -m tools.load [--processes 2] [--seconds 900]``.
+"""A busy machine on purpose: ``python -m hil_tools.load [--processes 2] [--seconds 900]``.
 
 Keeps ``--processes`` CPU-bound processes spinning for at most ``--seconds`` (each one stops by
 itself at the end, also when this parent is killed), so that the suite and the benchmarks can
@@ -25,7 +25,7 @@ def spin(until: float) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.load", description=__doc__)
+    parser = argparse.ArgumentParser(prog="python -m hil_tools.load", description=__doc__)
     parser.add_argument("--processes", type=int, default=2)
     parser.add_argument("--seconds", type=float, default=900.0)
     args = parser.parse_args(argv)

@@ -135,7 +135,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tools import paper_figures
+    from hil_tools import paper_figures
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)

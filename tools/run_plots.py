@@ -21,13 +21,14 @@ def draw(out: Path, program: Program, summary: dict[str, Any]) -> list[Path]:
 
 
 def learned(path: Path, program: Program, summary: dict[str, Any]) -> Path:
-    trajs = program.learned_trajectories()
-    n = len(program.names["x"])
+    trajs = program.learning.trajectories()
+    names = program.learning.names
+    n = len(names["x"])
     fig, axes = plt.subplots(n, n, figsize=(3.0 * n, 2.4 * n), squeeze=False,
                              sharex=True, sharey=True)
     lx, ly = program.lengths["x"], program.lengths["y"]
     for t in trajs:
-        i, j = program.names["x"].index(t.x_cell), program.names["y"].index(t.y_cell)
+        i, j = names["x"].index(t.x_cell), names["y"].index(t.y_cell)
         ax = axes[j][i]
         s = t.states_mm(program.lengths)
         ax.plot(s[:, 0], s[:, 1], marker="o", markersize=2.5, label="learned states")

@@ -12,7 +12,7 @@ request. The address map comes from the profile:
   lfd_phase (written by the bridge, shown to the tutor), counters, the workpiece position,
   fault_inject (test hook). Status and counters are read-only.
 Anything outside the image answers exception 2, illegal data address. The PLC watchdog and
-the plant are in ``tools.station``.
+the plant are in ``hil_tools.station``.
 """
 
 from __future__ import annotations
@@ -21,20 +21,21 @@ import argparse
 import asyncio
 import contextlib
 import logging
-import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
+from hil_tools import serving
+from hil_tools.plugins import EmulatedIo
+from hil_tools.station.plc import READ_ONLY, Station
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ExceptionResponse, ModbusPDU
 from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from hil import profile as profile_mod
+from hil.errors import UserError
 from hil.profile import Profile
-from tools import serving
-from tools.station import READ_ONLY, Station
 
 UNIT_ID = 1
 MAX_CATCH_UP_STEPS = 500
@@ -45,16 +46,16 @@ class S7Emulator:
 
     def __init__(self, profile: Profile) -> None:
         self.profile = profile
-        self.io = profile.io
-        self.station = Station(profile)
+        self.io = io = profile.section("io", EmulatedIo)
+        self.station = Station(profile, words=tuple(io.holding_registers))
         self.stalls = 0
         self._bit_of = {
-            "c": {a: n for n, a in profile.io.coils.items()},
-            "d": {a: n for n, a in profile.io.discrete_inputs.items()},
+            "c": {a: n for n, a in io.coils.items()},
+            "d": {a: n for n, a in io.discrete_inputs.items()},
         }
         self._reg_of = {
-            "h": {a: n for n, a in profile.io.holding_registers.items()},
-            "i": {a: n for n, a in profile.io.input_registers.items()},
+            "h": {a: n for n, a in io.holding_registers.items()},
+            "i": {a: n for n, a in io.input_registers.items()},
         }
 
     def device(self) -> SimDevice:
@@ -110,7 +111,7 @@ class S7Emulator:
     async def run_plant(self, stop: asyncio.Event) -> None:
         """Step the station in real time; a host stall longer than the catch-up limit is
         dropped (counted in ``stalls``) rather than replayed in a burst."""
-        dt = self.profile.plant.step_s
+        dt = self.station.config.step_s
         t0 = time.monotonic()
         done = 0
         while not stop.is_set():
@@ -166,14 +167,13 @@ def run(args: argparse.Namespace) -> int:
     profile = profile_mod.load(args.profile, args.set)
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     if not 0 <= args.port <= 65535:
-        from hil.errors import UserError
-
         raise UserError(f"--port {args.port}: not a TCP port")
+    if ("io", EmulatedIo) not in profile.tables:
+        raise UserError(f"{profile.path}: no [io] address map for the S7 emulator to serve")
     try:
         asyncio.run(serve(profile, args.port))
     except OSError as exc:
-        print(f"hil emulate: error: cannot listen on 127.0.0.1:{args.port}: {exc.strerror}",
-              file=sys.stderr)
-        return 1
+        raise UserError(f"cannot listen on 127.0.0.1:{args.port}: {exc.strerror or exc}"
+                        ) from None
     return 0
 

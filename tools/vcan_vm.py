@@ -1,10 +1,10 @@
 """Run the vcan test suite where the kernel has no SocketCAN: inside a QEMU guest.
 
-``python -m tools.vcan_vm prepare`` installs QEMU (Debian's qemu-system-x86) and fetches
+``python -m hil_tools.vcan_vm prepare`` installs QEMU (Debian's qemu-system-x86) and fetches
 Debian's own kernel (linux-image-amd64, which ships can, can-raw, vcan and the 9p modules) and a
 static busybox into ``.cache/vcan-vm`` (``apt-get download`` and ``dpkg-deb -x``: nothing else on
-the host changes). ``python -m tools.vcan_vm run [-- COMMAND]`` builds a busybox initramfs, boots
-the kernel under software emulation (no KVM here), shares the host's root read-only over 9p
+the host changes). ``python -m hil_tools.vcan_vm run [-- COMMAND]`` builds a busybox initramfs,
+boots the kernel under software emulation (no KVM here), shares the host's root read-only over 9p
 (virtio, ``multidevs=remap``) and a scratch folder read-write, creates vcan0, and runs COMMAND
 (default: the vcan suite with the project's virtual environment) in a chroot of the host root.
 Everything the guest prints comes out on the serial console, which this command relays; its exit
@@ -97,7 +97,7 @@ def prepare() -> None:
 def kernel() -> tuple[Path, Path]:
     images = sorted((CACHE / "kernel" / "boot").glob("vmlinuz-*"))
     if not images:
-        raise VmError(f"no kernel in {CACHE}: run `python -m tools.vcan_vm prepare`")
+        raise VmError(f"no kernel in {CACHE}: run `python -m hil_tools.vcan_vm prepare`")
     version = images[-1].name.removeprefix("vmlinuz-")
     return images[-1], CACHE / "kernel" / "lib" / "modules" / version
 
@@ -191,7 +191,7 @@ def run(command: str, timeout_s: float, cwd: Path = REPO) -> int:
     image, _ = kernel()
     qemu = shutil.which("qemu-system-x86_64")
     if qemu is None:
-        raise VmError("qemu-system-x86_64 is missing: run `python -m tools.vcan_vm prepare`")
+        raise VmError("qemu-system-x86_64 is missing: run `python -m hil_tools.vcan_vm prepare`")
     with tempfile.TemporaryDirectory(prefix="vcan-vm-") as tmp:
         scratch = Path(tmp)
         os.chmod(scratch, 0o777)
@@ -239,7 +239,7 @@ def run(command: str, timeout_s: float, cwd: Path = REPO) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.vcan_vm", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m hil_tools.vcan_vm", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="action", required=True)
     sub.add_parser("prepare", help="install QEMU, fetch the kernel and busybox")

@@ -9,6 +9,7 @@ import can
 import cantools
 import pytest
 from lfd_helpers import eq8_history, workpiece_bound_mm
+from tables import can_config
 
 from hil import profile
 from integration.procs import (
@@ -69,7 +70,7 @@ def faulty(tmp_path):
 
 def test_bad_frames_silence_and_a_valve_terminal_timeout(faulty):
     bridge, events, node, out = faulty
-    db = cantools.database.load_file(str(P.can.dbc))
+    db = cantools.database.load_file(str(P.file(can_config(P).dbc)))
     events.wait_event(r"imitation of", 30)
 
     def provoke(frame, pattern):

@@ -10,11 +10,12 @@ import time
 import can
 import cantools
 import pytest
+from hil_devices.can_bus import CanDevice
+from hil_devices.s7_modbus import S7ModbusDevice
+from hil_tools.station.in_process import SimDevice
 from pymodbus.client import ModbusTcpClient
+from tables import can_config, emulated_io, io, modbus
 
-from devices.can_bus import CanDevice
-from devices.s7_modbus import S7ModbusDevice
-from devices.sim import SimDevice
 from hil import profile
 from hil.contract import FORCED_OFF, MAGNET
 from hil.image import OutputImage
@@ -31,7 +32,7 @@ class S7Station:
     def __init__(self):
         self.emulator, port = start_emulator()
         self.p = profile.load(overrides=[f"modbus.port={port}"])
-        self.device = S7ModbusDevice(self.p.modbus, self.p.io)
+        self.device = S7ModbusDevice(modbus(self.p), io(self.p), self.p.cycle.period_s)
         self.observer = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
         self.observer.connect()
 
@@ -41,8 +42,8 @@ class S7Station:
     def seen(self):
         bits = self.observer.read_coils(0, count=8, device_id=1).bits
         held = self.observer.read_holding_registers(
-            self.p.io.holding_registers["workpiece_held"], count=1, device_id=1).registers[0]
-        return {n: bits[a] for n, a in self.p.io.coils.items()}, bool(held)
+            emulated_io(self.p).holding_registers["workpiece_held"], count=1, device_id=1).registers[0]
+        return {n: bits[a] for n, a in io(self.p).coils.items()}, bool(held)
 
     def close(self):
         self.observer.close()
@@ -60,8 +61,8 @@ class CanStation:
                                  "--set", f"can.port={port}"], "can emulator")
         self.emulator.wait_for("emulating the gantry's CAN nodes", 30)
         self.p = profile.load(CAN_PROFILE, [f"can.port={port}"])
-        self.device = CanDevice(self.p.can, self.p.axes)
-        self.db = cantools.database.load_file(str(self.p.can.dbc))
+        self.device = CanDevice(can_config(self.p), self.p.file(can_config(self.p).dbc), self.p.axes)
+        self.db = cantools.database.load_file(str(self.p.file(can_config(self.p).dbc)))
         self.observer = can.Bus(interface="socketcand", channel="can0", host="127.0.0.1",
                                 port=port)
 

@@ -2,12 +2,13 @@
 
 import pytest
 from pymodbus.client import ModbusTcpClient
+from tables import emulated_io
 
 from hil import profile
 from integration.procs import start_emulator
 
 P = profile.load()
-IO = P.io
+IO = emulated_io(P)
 
 
 @pytest.fixture(scope="module")

@@ -6,6 +6,7 @@ import time
 
 import pytest
 from pymodbus.client import ModbusTcpClient
+from tables import emulated_io, io, plant
 
 from hil import profile
 from integration.procs import (
@@ -20,8 +21,8 @@ from integration.procs import (
 
 VALVES = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down")
 P = profile.load()
-COILS = P.io.coils
-HOLDING = P.io.holding_registers
+COILS = io(P).coils
+HOLDING = emulated_io(P).holding_registers
 
 
 def bridge_for(port, out, *extra):
@@ -135,7 +136,7 @@ def test_bridge_killed_the_plc_watchdog_drops_the_valves(tmp_path, procs):
     assert data[HOLDING["watchdog_trips"]] >= 1
     assert coils(client)["magnet"]  # the carried workpiece is not dropped
     print(f"valves dropped {dropped_after * 1000:.0f} ms after the bridge was killed "
-          f"(watchdog {P.plant.watchdog_s * 1000:.0f} ms)")
+          f"(watchdog {plant(P).watchdog_s * 1000:.0f} ms)")
 
 
 def test_wire_break_faults_the_axis(tmp_path, procs):

@@ -10,12 +10,13 @@ from pathlib import Path
 
 import can
 import pytest
+from hil_devices.s7_modbus import S7ModbusDevice
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from modbus_fakes import FakePlc, good_reply
 from pymodbus.client import ModbusTcpClient
+from tables import io, modbus
 
-from devices.s7_modbus import S7ModbusDevice
 from hil import profile
 from integration.procs import Process, start_emulator
 
@@ -135,7 +136,7 @@ def test_malformed_replies_at_the_s7_driver():
     p = profile.load(overrides=[f"modbus.port={server.port}", "cycle.period_ms=20",
                                 "modbus.timeout_ms=2", "modbus.reconnect_delay_ms=1",
                                 "modbus.reconnect_delay_max_ms=2"])
-    device = S7ModbusDevice(p.modbus, p.io)
+    device = S7ModbusDevice(modbus(p), io(p), p.cycle.period_s)
     device.configure()
     device.activate()
     faults = set()

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 from pymodbus.client import ModbusTcpClient
+from tables import emulated_io, io, plant
 
 from hil import profile
 from hil.contract import FORCED_OFF, MAGNET
@@ -26,8 +27,8 @@ from integration.procs import (
 )
 
 P = profile.load()
-COILS = P.io.coils
-HOLDING = P.io.holding_registers
+COILS = io(P).coils
+HOLDING = emulated_io(P).holding_registers
 SIMULATED = ["--set", 'lfd.demonstration="simulation"']
 
 
@@ -109,7 +110,7 @@ def test_a_stop_during_imitation_keeps_the_carried_workpiece(tmp_path, procs, si
     assert c[MAGNET] and not any(c[v] for v in FORCED_OFF), c
     assert holding(client, "workpiece_held") == 1
     # and still so once the PLC watchdog has seen the heartbeat stop
-    time.sleep(P.plant.watchdog_s + 0.3)
+    time.sleep(plant(P).watchdog_s + 0.3)
     assert holding(client, "status") & 2  # watchdog tripped
     c = coils(client)
     assert c[MAGNET] and not any(c[v] for v in FORCED_OFF), c
@@ -254,8 +255,8 @@ def test_a_hung_cycle_the_plc_drops_the_valves_and_the_bridge_says_so(tmp_path, 
     assert outputs[MAGNET]  # the carried workpiece stays held
     took = dropped_at - beat_at
     print(f"valves safe {took * 1000:.0f} ms after the last heartbeat "
-          f"(watchdog {P.plant.watchdog_s * 1000:.0f} ms)")
-    assert took <= P.plant.watchdog_s + 0.15
+          f"(watchdog {plant(P).watchdog_s * 1000:.0f} ms)")
+    assert took <= plant(P).watchdog_s + 0.15
     stall = events.wait_event(r"^cycle stalled: slot \d+ has been in its step stage for", 5)
     assert stall["slot"] > 0
     events.wait_event(r"phase FAULT: fault: cycle watchdog: one cycle took", 5)

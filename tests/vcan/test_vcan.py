@@ -10,8 +10,9 @@ import time
 import can
 import cantools
 import pytest
+from hil_devices.can_bus import CanDevice
+from tables import can_config, can_nodes, plant
 
-from devices.can_bus import CanDevice
 from hil import profile
 
 VCAN_PROFILE = str(profile.PROFILE_DIR / "gantry-vcan.toml")
@@ -35,7 +36,7 @@ def config():
 
 @pytest.fixture
 def device(config):
-    d = CanDevice(config.can, config.axes)
+    d = CanDevice(can_config(config), config.file(can_config(config).dbc), config.axes)
     d.configure()
     d.activate()
     yield d
@@ -66,7 +67,7 @@ def drain(device, until, timeout=10.0):
 
 
 def test_kernel_filters_keep_foreign_frames_out(config, device, node):
-    db = cantools.database.load_file(str(config.can.dbc))
+    db = cantools.database.load_file(str(config.file(can_config(config).dbc)))
     assert device.bus._is_filtered  # the filters are in the kernel, not in python-can
     for i in range(50):
         node.send(can.Message(arbitration_id=0x300 + i, is_extended_id=False, data=b"\xff"))
@@ -76,7 +77,7 @@ def test_kernel_filters_keep_foreign_frames_out(config, device, node):
 
 
 def test_error_frames_and_malformed_frames_on_vcan(config, device, node):
-    db = cantools.database.load_file(str(config.can.dbc))
+    db = cantools.database.load_file(str(config.file(can_config(config).dbc)))
     node.send(can.Message(arbitration_id=0x40, is_error_frame=True, data=b"\0" * 8))
     image = drain(device, lambda image: device.error_frames >= 1)
     assert device.error_frames == 1 and "CAN error frame: bus-off" in image.fault
@@ -89,7 +90,7 @@ def test_error_frames_and_malformed_frames_on_vcan(config, device, node):
 
 
 def test_valve_terminal_times_out_without_commands(config, node):
-    db = cantools.database.load_file(str(config.can.dbc))
+    db = cantools.database.load_file(str(config.file(can_config(config).dbc)))
     emulator = subprocess.Popen([*HIL, "emulate", "can", "--profile", VCAN_PROFILE,
                                  *[a for s in GUEST for a in ("--set", s)]],
                                 stdout=subprocess.PIPE, text=True)
@@ -121,7 +122,7 @@ def test_valve_terminal_times_out_without_commands(config, node):
         after, values = seen[-1]
         assert values["timed_out"] == 1 and values["x_extend"] == 0
         print(f"valve terminal timed out {after * 1000:.0f} ms after the last command "
-              f"(limit {config.can.valve_timeout_s * 1000:.0f} ms)")
+              f"(limit {can_nodes(config).valve_timeout_s * 1000:.0f} ms)")
     finally:
         emulator.terminate()
         emulator.wait(30)
@@ -141,6 +142,6 @@ def test_learn_and_imitate_over_vcan(tmp_path):
     assert s["phase"] == "DONE"
     assert len(s["imitation"]) == len(s["transition_states_mm"]) - 1
     config = profile.load(VCAN_PROFILE, GUEST)
-    bound = config.lfd.band_mm + 4 * config.plant.x.noise_mm
+    bound = config.lfd.band_mm + 4 * plant(config).x.noise_mm
     for row in s["imitation"]:
         assert all(abs(e) <= bound for e in row["workpiece_error_mm"]), row

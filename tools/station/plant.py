@@ -1,7 +1,7 @@
-"""The gantry plant: two pneumatic rodless cylinders, a Z gripper, a workpiece and a tutor.
+"""The gantry plant: two pneumatic rodless cylinders, a Z gripper and a workpiece.
 
-Stepped with a fixed time step, deterministic for a given seed: the S7 emulator steps it in real
-time, the in-process ``sim`` device in virtual time.
+Stepped with a fixed time step, deterministic for a given seed: the emulators step it in real
+time, the in-process device in virtual time.
 
 Axis model (per axis, a double-acting cylinder on a 5/3 closed-centre valve):
 - the valve follows its solenoids after ``stop_lag_s``; both solenoids or none: centre (closed);
@@ -21,9 +21,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from hil_tools.station.config import AxisPlant, PlantConfig
 
-from hil.lfd import Phase
-from hil.profile import AxisConfig, PlantConfig, TutorConfig
 from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, S7_UNDERFLOW, S7_UNDERSHOOT_MIN
 
 STICTION_MM_S = 2.0
@@ -35,7 +34,9 @@ SWITCH_MM = 1.0
 
 @dataclass
 class Axis:
-    cfg: AxisConfig
+    cfg: AxisPlant
+    length_mm: float
+    """The usable length: the transducer's 27648."""
     x: float = 0.0
     v: float = 0.0
     valve: int = 0
@@ -80,7 +81,7 @@ class Axis:
         """The transducer word as the S7 analog input shows it (signed)."""
         if self.wire_break:
             return S7_OVERFLOW
-        value = round((self.x + noise * self.cfg.noise_mm) / self.cfg.length_mm * S7_NOMINAL)
+        value = round((self.x + noise * self.cfg.noise_mm) / self.length_mm * S7_NOMINAL)
         if value > S7_OVERSHOOT_MAX:
             return S7_OVERFLOW
         if value < S7_UNDERSHOOT_MIN:
@@ -126,6 +127,7 @@ class Joystick:
 @dataclass
 class Plant:
     cfg: PlantConfig
+    lengths: dict[str, float]
     x: Axis = field(init=False)
     y: Axis = field(init=False)
     z: float = 0.0
@@ -139,8 +141,8 @@ class Plant:
     noise: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        self.x = Axis(self.cfg.x)
-        self.y = Axis(self.cfg.y)
+        self.x = Axis(self.cfg.x, self.lengths["x"])
+        self.y = Axis(self.cfg.y, self.lengths["y"])
         self._rng = np.random.default_rng(self.cfg.seed)
         self._noise_block = self._rng.standard_normal((4096, 2))
         self._noise_index = 0
@@ -204,9 +206,9 @@ class Plant:
         }
 
 
-def stopping_distance(cfg: AxisConfig, step_s: float) -> float:
+def stopping_distance(cfg: AxisPlant, step_s: float) -> float:
     """How far the axis runs on after the valve is told to close at full speed (experience)."""
-    axis = Axis(cfg, x=0.0)
+    axis = Axis(cfg, length_mm=cfg.stroke_mm, x=0.0)
     axis.set_command(True, False)
     for _ in range(int(5 * cfg.time_constant_s / step_s) + int(cfg.stop_lag_s / step_s) + 2):
         axis.step(step_s, True)
@@ -217,84 +219,3 @@ def stopping_distance(cfg: AxisConfig, step_s: float) -> float:
         if axis.v == 0.0 and axis.valve == 0:
             break
     return axis.x - start
-
-
-
-
-class Tutor:
-    """A person at the joystick during teleoperated demonstration.
-
-    For the axis the HMI asks for (the bridge's lfd_phase), the tutor pushes the joystick towards
-    the far end, lets go where experience says the axis will coast to the end of the work area
-    (the release point varies, every ``short_every``-th stroke stops short, and the reaction
-    delay lets fast strokes overshoot), waits, pulls it back home, and repeats until the HMI
-    moves on.
-    """
-
-    def __init__(self, plant: Plant, cfg: TutorConfig, seed: int) -> None:
-        self.plant = plant
-        self.cfg = cfg
-        self._rng = np.random.default_rng(seed + 7919)
-        self.stop = {"x": stopping_distance(plant.cfg.x, plant.cfg.step_s),
-                     "y": stopping_distance(plant.cfg.y, plant.cfg.step_s)}
-        self.state = "idle"
-        self.axis = ""
-        self.timer = 0.0
-        self.release_at = 0.0
-        self.strokes = 0
-
-    def _axis(self, name: str) -> Axis:
-        return self.plant.x if name == "x" else self.plant.y
-
-    def _press(self, name: str, plus: bool, minus: bool) -> None:
-        j = self.plant.joystick
-        if name == "x":
-            j.x_plus, j.x_minus = plus, minus
-        else:
-            j.y_plus, j.y_minus = plus, minus
-
-    def step(self, phase: int) -> None:
-        dt = self.plant.cfg.step_s
-        wanted = {int(Phase.DEMO_X): "x", int(Phase.DEMO_Y): "y"}.get(phase, "")
-        if wanted != self.axis:
-            if self.axis:
-                self._press(self.axis, False, False)
-            self.axis, self.state, self.timer = wanted, "pause", self.cfg.pause_s
-        if not self.axis:
-            return
-        a = self._axis(self.axis)
-        self.timer -= dt
-        if self.state == "pause":
-            if self.timer <= 0 and a.v == 0.0:
-                if not a.at_min:
-                    self._press(self.axis, False, True)
-                    self.state = "return"
-                else:
-                    self.strokes += 1
-                    self.release_at = self._aim(a)
-                    self._press(self.axis, True, False)
-                    self.state = "push"
-        elif self.state == "push":
-            if a.x >= self.release_at:
-                self.state, self.timer = "react", self.cfg.reaction_s
-        elif self.state == "react":
-            if self.timer <= 0:
-                self._press(self.axis, False, False)
-                self.state, self.timer = "settle", self.cfg.pause_s
-        elif self.state == "settle":  # wait until it has stood still for a moment
-            if a.v != 0.0:
-                self.timer = self.cfg.pause_s
-            elif self.timer <= 0:
-                self._press(self.axis, False, True)
-                self.state = "return"
-        elif self.state == "return" and a.at_min:
-            self._press(self.axis, False, False)
-            self.state, self.timer = "pause", self.cfg.pause_s
-
-    def _aim(self, a: Axis) -> float:
-        c = self.cfg
-        coast = self.stop[self.axis] + a.cfg.speed_mm_s * c.reaction_s
-        aim = a.cfg.length_mm - coast + float(self._rng.normal(0.0, c.aim_sigma_mm))
-        if c.short_every and self.strokes % c.short_every == 0:
-            aim -= c.short_mm
-        return max(10.0, aim)

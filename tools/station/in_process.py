@@ -1,23 +1,25 @@
-"""The gantry in process: the emulated station without a fieldbus, for virtual-time runs.
+"""The gantry in process: the emulated station without a fieldbus (the ``sim`` device).
 
 ``advance(seconds)`` steps the plant; the virtual clock calls it between cycles, so a run goes as
 fast as the CPU allows and is the same every time for the same seed. ``read``/``write`` give and
-take the same named image as the S7 emulator serves over Modbus/TCP.
+take the same named image as the S7 emulator serves over Modbus/TCP. It is also the shipped
+mock component (ros2_control's word): a driver for tests and for trying the process out.
 """
 
 from __future__ import annotations
 
+from hil_tools.station.plc import Station
+
 from hil.device import Device
 from hil.image import InputImage, OutputImage
 from hil.profile import Profile
-from tools.station import Station
 
 
 class SimDevice(Device):
     def __init__(self, profile: Profile) -> None:
         super().__init__()
         self.station = Station(profile)
-        self._step_s = profile.plant.step_s
+        self._step_s = self.station.config.step_s
         self._owed = 0.0
 
     def advance(self, seconds: float) -> None:

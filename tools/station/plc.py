@@ -1,7 +1,8 @@
 """The emulated station behind any fieldbus: plant, tutor, PLC watchdog and data block.
 
-It speaks in named signals (the profile's names); the S7 emulator maps them onto Modbus areas
-and the in-process ``sim`` device hands them to the bridge directly.
+It speaks in named signals (the station contract's, ``hil.contract``); the S7 emulator maps them
+onto Modbus areas, the CAN emulator onto frames, and the in-process device hands them to the
+bridge directly.
 
 Watchdog, as in a PLC program: when the heartbeat word has not changed for
 ``plant.watchdog_ms`` the valve outputs (X, Y, Z) drop to the safe state (5/3 valves to centre,
@@ -11,13 +12,17 @@ its state, so a held workpiece is not dropped. Until the first heartbeat the out
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 
-from hil.contract import made_safe
+from hil_tools.station.config import EMULATOR_WORDS, PlantConfig, TutorConfig
+from hil_tools.station.plant import Outputs, Plant
+from hil_tools.station.tutor import Tutor
+
+from hil.contract import BRIDGE_WORDS, made_safe
 from hil.image import InputImage, OutputImage
 from hil.profile import Profile
 from hil.s7_analog import to_word
-from tools.gantry import Outputs, Plant, Tutor
 
 STATUS_RUNNING, STATUS_WATCHDOG, STATUS_AIR, STATUS_CONNECTED = 1, 2, 4, 8
 FAULT_X_WIRE_BREAK, FAULT_Y_WIRE_BREAK = 1, 2
@@ -26,14 +31,17 @@ READ_ONLY = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiec
 
 
 class Station:
-    def __init__(self, profile: Profile, command_timeout_s: float | None = None) -> None:
+    def __init__(self, profile: Profile, command_timeout_s: float | None = None,
+                 words: Sequence[str] = (*BRIDGE_WORDS, *EMULATOR_WORDS)) -> None:
         """``command_timeout_s``: also drop to the safe state when no command arrives for this
-        long (a CAN valve terminal watches its command frames; a PLC keeps its coils)."""
+        long (a CAN valve terminal watches its command frames; a PLC keeps its coils).
+        ``words``: the names of the data block (an S7 emulator's: those of its address map)."""
         self.profile = profile
-        self.plant = Plant(profile.plant)
-        self.tutor = Tutor(self.plant, profile.tutor, profile.plant.seed)
+        self.config = profile.section("plant", PlantConfig)
+        self.plant = Plant(self.config, profile.axes)
+        self.tutor = Tutor(self.plant, profile.section("tutor", TutorConfig), self.config.seed)
         self.commanded = Outputs()
-        self.holding = dict.fromkeys(profile.io.holding_registers, 0)
+        self.holding = dict.fromkeys(words, 0)
         self.watchdog_tripped = True
         self.watchdog_trips = 0
         self.heartbeat_at = 0.0
@@ -105,7 +113,7 @@ class Station:
 
     def step(self) -> None:
         if (not self.watchdog_tripped
-                and self.plant.time_s - self.heartbeat_at > self.profile.plant.watchdog_s):
+                and self.plant.time_s - self.heartbeat_at > self.config.watchdog_s):
             self.watchdog_tripped = True
             self.watchdog_trips += 1
         if (self.command_timeout_s is not None and not self.command_timed_out

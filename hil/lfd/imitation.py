@@ -1,0 +1,157 @@
+"""IMITATE: pick the workpiece at the origin, carry it through the targets, put it down.
+
+The gripper sequence is a table (``gripper.SEQUENCE``); in MOVE each target comes from the
+strategy (replay or closed loop) and both axes are positioned (``hil.axis.Positioner``); a state
+is taken as reached once both stand in the band, or after ``move_timeout_ms`` (reported as
+timed out). The last state is held until it has stood in the band for ``z_time_ms`` in a row (a
+pneumatic axis can creep after it stopped), then the workpiece is put down.
+
+Each state reports its target, where the transducers said the axes were, and where the station
+says the workpiece was (the data block's ``workpiece_x/y``, a measurement free of transducer
+noise, on an emulated station; None where the station has no such sensor).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from hil.axis import Positioner
+from hil.contract import AXES, MAGNET, Z_OUTPUT
+from hil.image import InputImage
+from hil.lfd.gripper import SEQUENCE, Step, reached
+from hil.lfd.sensors import Sensors
+from hil.lfd.steps import EventSink, Next, Outcome, Tick, valves
+from hil.lfd.targets import State, TargetStrategy
+from hil.s7_analog import to_signed
+
+
+def workpiece_mm(inputs: InputImage) -> State | None:
+    """Where the station says the workpiece is (data block words, 0.1 mm), if it says."""
+    data = inputs.data
+    if "workpiece_x" not in data or "workpiece_y" not in data:
+        return None
+    return (to_signed(data["workpiece_x"]) / 10, to_signed(data["workpiece_y"]) / 10)
+
+
+@dataclass(frozen=True)
+class StateResult:
+    """One transition state of the imitation: where it should go, where it went."""
+
+    n: int
+    target_mm: State
+    reached_mm: State
+    """The transducer readings when the program took the state as reached."""
+    workpiece_mm: State | None
+    """Where the carried workpiece was at that moment, from the station's data block: an
+    independent measurement (no transducer noise)."""
+    timed_out: bool
+
+    @property
+    def error_mm(self) -> State:
+        return (self.reached_mm[0] - self.target_mm[0], self.reached_mm[1] - self.target_mm[1])
+
+    @property
+    def distance_mm(self) -> float:
+        return math.hypot(*self.error_mm)
+
+    def report(self) -> dict[str, object]:
+        w = self.workpiece_mm
+        return {"n": self.n, "target_mm": list(self.target_mm),
+                "reached_mm": list(self.reached_mm), "error_mm": list(self.error_mm),
+                "distance_mm": self.distance_mm,
+                "workpiece_mm": None if w is None else list(w),
+                "workpiece_error_mm": None if w is None else [w[0] - self.target_mm[0],
+                                                              w[1] - self.target_mm[1]],
+                "timed_out": self.timed_out}
+
+
+@dataclass
+class Imitation:
+    strategy: TargetStrategy
+    sensors: Sensors
+    positioners: dict[str, Positioner]
+    log: EventSink
+    period_s: float
+    z_cycles: int
+    move_timeout_cycles: float
+    step: Step = Step.Z_DOWN
+    n: int = 1
+    timer: int = 0
+    results: list[StateResult] = field(default_factory=list)
+    targets: list[State] = field(default_factory=list)
+    still: int = 0
+    """Cycles the final state has been held in the band."""
+    workpiece_mm: State | None = None
+    put_down: bool = False
+    _target: State = (0.0, 0.0)
+
+    def run(self, tick: Tick, bits: dict[str, bool]) -> Outcome:
+        self.timer += 1
+        if self.step is Step.MOVE:
+            bits[MAGNET] = True
+            self._move(tick.inputs, bits)
+            return None
+        if self.step is Step.HOLD:
+            bits[MAGNET] = True
+            self._hold(bits)
+            return None
+        action = SEQUENCE[self.step]
+        bits[Z_OUTPUT], bits[MAGNET] = action.z_down, action.magnet
+        if not reached(action.until, tick.inputs.bits, self.timer >= self.z_cycles):
+            return None
+        self.step, self.timer = action.then, 0
+        if self.step is Step.MOVE:
+            self._begin_move()
+        elif self.step is Step.DONE:
+            return self._put_down(tick.inputs)
+        return None
+
+    def _put_down(self, inputs: InputImage) -> Outcome:
+        self.put_down = True
+        self.workpiece_mm = w = workpiece_mm(inputs)
+        if w is None:
+            self.log("workpiece put down")
+        else:
+            final = self.results[-1].target_mm if self.results else (0.0, 0.0)
+            self.log(f"workpiece put down at ({w[0]:.1f}, {w[1]:.1f}) mm, "
+                     f"{math.hypot(w[0] - final[0], w[1] - final[1]):.1f} mm from the final "
+                     f"transition state")
+        return Next()
+
+    def _begin_move(self) -> None:
+        target = self.strategy.next(self.n, self.sensors)
+        if target is None:
+            self.step, self.timer = Step.HOLD, 0  # the last state: hold it, then put down
+            return
+        self.targets.append(target)
+        self._target = target
+        for positioner in self.positioners.values():
+            positioner.new_target()
+        self.timer = 0
+
+    def _position(self, bits: dict[str, bool]) -> bool:
+        """Drive both axes towards the current target; True once both stand in the band."""
+        arrived = True
+        for k, a in enumerate(AXES):
+            positioner = self.positioners[a]
+            valves(bits, a, positioner.step(self._target[k], self.sensors.trackers[a]))
+            arrived = arrived and positioner.arrived
+        return arrived
+
+    def _hold(self, bits: dict[str, bool]) -> None:
+        self.still = self.still + 1 if self._position(bits) else 0
+        if self.still >= self.z_cycles or self.timer > self.move_timeout_cycles:
+            self.step, self.timer = Step.PLACE, 0
+
+    def _move(self, inputs: InputImage, bits: dict[str, bool]) -> None:
+        arrived = self._position(bits)
+        timed_out = self.timer > self.move_timeout_cycles
+        if arrived or timed_out:
+            here = (self.sensors.mm("x"), self.sensors.mm("y"))
+            self.results.append(StateResult(self.n, self._target, here, workpiece_mm(inputs),
+                                            timed_out))
+            self.n += 1
+            valves(bits, "x", 0)
+            valves(bits, "y", 0)
+            self._begin_move()

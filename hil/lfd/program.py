@@ -1,0 +1,192 @@
+"""The program of the cycle: the parts of the process composed, dispatched by phase."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Any
+
+from hil.axis import Positioner, PositionerConfig
+from hil.commands import Command, Fault, Resume, Stop, Target
+from hil.contract import AXES, MAGNET, Phase, safe_bits
+from hil.image import InputImage, OutputImage
+from hil.lfd.demonstration import Simulation, Teleoperation
+from hil.lfd.homing import Homing
+from hil.lfd.imitation import Imitation
+from hil.lfd.learning import Learning
+from hil.lfd.plan import PhasePlan, process
+from hil.lfd.sensors import Sensors
+from hil.lfd.steps import Failed, Handler, Log, Next, Outcome, Tick
+from hil.lfd.supervisor import Supervisor
+from hil.lfd.targets import ClosedLoop, Replay, TargetStrategy
+from hil.lfd.view import ProgramView
+from hil.net import classify
+from hil.profile import Profile
+
+
+class Program:
+    def __init__(self, profile: Profile) -> None:
+        self.profile = profile
+        self.cfg = cfg = profile.lfd
+        self.period = period = profile.cycle.period_s
+        self.lengths = dict(profile.axes)
+        self.log = Log()
+        self.plan = PhasePlan(process(cfg.demonstration), self.log)
+        self.supervisor = Supervisor(self.plan, self.log, period,
+                                     profile.cycle.io_fault_after_s)
+        self.sensors = Sensors(self.lengths, period, max(1, round(cfg.settle_s / period)))
+        self.learning = Learning(cfg, self.sensors, self.log)
+        self.teleoperation = Teleoperation(cfg, self.sensors, self.learning, self.log)
+        self.simulation = Simulation(cfg, self.learning, self.log)
+        self.homing = Homing(self.sensors, period)
+        self.positioning = PositionerConfig(
+            cfg.band_mm, cfg.band_hysteresis_mm, cfg.stop_time_s, cfg.pulse_below_mm,
+            max(1, math.ceil(cfg.min_pulse_s / period)),
+            max(1, math.ceil(cfg.max_pulse_s / period)))
+        self.positioners = {a: Positioner(self.positioning) for a in AXES}
+        self.imitation: Imitation | None = None
+        self.trajectory_states: list[tuple[float, float]] = []
+        self.magnet = False
+        self.handlers: dict[Phase, Handler] = {
+            Phase.HOME: self.homing.step,
+            Phase.UNLEARN: self.learning.unlearn,
+            Phase.DEMO_X: lambda tick, bits: self.teleoperation.step("x", tick, bits),
+            Phase.DEMO_Y: lambda tick, bits: self.teleoperation.step("y", tick, bits),
+            Phase.SIMULATE: self.simulation.step,
+            Phase.IMITATE: self._imitate,
+        }
+        """What each phase does in a cycle; FAULT, HOLD and DONE do nothing but stay safe."""
+
+    # --- what the runtime sees -------------------------------------------------------------
+
+    @property
+    def phase(self) -> Phase:
+        return self.plan.phase
+
+    @property
+    def fault(self) -> str | None:
+        return self.supervisor.fault
+
+    @property
+    def done(self) -> bool:
+        return self.plan.done
+
+    @property
+    def events(self) -> list[tuple[int, str]]:
+        return self.log.events
+
+    @property
+    def completed(self) -> bool:
+        """The process ran to its end: DONE after the workpiece was put down."""
+        return self.done and self.imitation is not None and self.imitation.put_down
+
+    def step(self, inputs: InputImage, slot: int, commands: tuple[Command, ...] = ()
+             ) -> OutputImage:
+        self.log.slot = slot
+        for command in commands:
+            self._command(command, slot)
+        running = self.supervisor.device_ok(inputs, slot)
+        if running:
+            self.supervisor.signals(self.sensors.read(inputs), slot)
+            if self.plan.phase is Phase.IDLE:
+                self._next(slot)
+        bits = safe_bits(self.magnet)
+        handler = self.handlers.get(self.plan.phase) if running else None
+        if handler is not None:
+            outcome = handler(Tick(inputs, slot, slot - self.plan.since), bits)
+            if isinstance(outcome, Failed):
+                bits = safe_bits(self.magnet)
+            self._follow(outcome, slot)
+        self.magnet = bits[MAGNET]
+        return OutputImage(bits, {"heartbeat": slot & 0xFFFF, "lfd_phase": int(self.phase)})
+
+    def fail(self, reason: str) -> None:
+        """FAULT from outside the program (the runtime caught an exception in a cycle)."""
+        self.supervisor.enter_fault(reason, self.log.slot)
+
+    def view(self) -> ProgramView:
+        """What the program publishes this cycle: references, encoded off the cycle."""
+        cx, cy = self.learning.cascades["x"], self.learning.cascades["y"]
+        return ProgramView(self.log.slot, self.phase.name, self.fault,
+                           self.sensors.positions["x"], self.sensors.positions["y"],
+                           cx, cx.inputs, cx.outputs, cy, cy.inputs, cy.outputs)
+
+    # --- the process -----------------------------------------------------------------------
+
+    def _command(self, command: Command, slot: int) -> None:
+        if isinstance(command, Resume):
+            if self.supervisor.resume(slot):
+                self._next(slot)
+        elif isinstance(command, Stop):
+            self.plan.stop(slot, "stopped by the operator")
+        elif isinstance(command, Target):
+            strategy = self.imitation.strategy if self.imitation is not None else None
+            self.log(strategy.retarget(command) if strategy is not None
+                     else f"new {command.axis} target {command.mm:g} mm")
+        elif isinstance(command, Fault):
+            self.supervisor.enter_fault(command.reason, slot)
+
+    def _follow(self, outcome: Outcome, slot: int) -> None:
+        if isinstance(outcome, Next):
+            self._next(slot)
+        elif isinstance(outcome, Failed):
+            self.supervisor.enter_fault(outcome.reason, slot)
+
+    def _next(self, slot: int) -> None:
+        phase = self.plan.next(slot)
+        self.teleoperation.arm()
+        if phase is Phase.IMITATE:
+            self.imitation = self._start_imitation()
+
+    def _start_imitation(self) -> Imitation:
+        trajectory = self.learning.selected()
+        states = [(float(x), float(y)) for x, y in trajectory.states_mm(self.lengths)]
+        self.trajectory_states = states
+        strategy: TargetStrategy = (
+            ClosedLoop(self.learning, trajectory, states, self.lengths, self.cfg.band_mm)
+            if self.cfg.imitation == "closed_loop" else Replay(states))
+        self.log(f"imitation of ({trajectory.x_cell}, {trajectory.y_cell}) "
+                 f"[{self.cfg.imitation}]: {len(states)} transition states")
+        return Imitation(strategy, self.sensors, self.positioners, self.log, self.period,
+                         max(1, round(self.cfg.z_time_s / self.period)),
+                         self.cfg.move_timeout_s / self.period)
+
+    def _imitate(self, tick: Tick, bits: dict[str, bool]) -> Outcome:
+        assert self.imitation is not None
+        return self.imitation.run(tick, bits)
+
+    # --- reporting -------------------------------------------------------------------------
+
+    def snapshot(self) -> dict[str, Any]:
+        """The program state the journal keeps each cycle (JSON types only)."""
+        im = self.imitation
+        return {
+            "phase": self.phase.name,
+            "x": list(self.learning.cascades["x"].outputs),
+            "y": list(self.learning.cascades["y"].outputs),
+            "stroke": self.teleoperation.state.value,
+            "imitation": None if im is None else [im.step.value, im.n],
+            "fault": self.fault,
+        }
+
+    def summary(self) -> dict[str, Any]:
+        im = self.imitation
+        learning = self.learning
+        trajs = learning.trajectories() if learning.history["x"] else []
+        return {
+            "phase": self.phase.name,
+            "fault": self.fault,
+            "history": learning.history,
+            "patterns": learning.patterns,
+            "strokes": [asdict(s) for s in self.teleoperation.strokes],
+            "aborted_strokes": self.teleoperation.aborted,
+            "clamped_patterns": learning.clamped_patterns,
+            "classes": classify(trajs) if trajs else {},
+            "trajectory": list(self.cfg.trajectory),
+            "imitation_mode": self.cfg.imitation,
+            "transition_states_mm": self.trajectory_states,
+            "imitation": [] if im is None else [r.report() for r in im.results],
+            "workpiece_mm": None if im is None or im.workpiece_mm is None
+            else list(im.workpiece_mm),
+            "put_down": im is not None and im.put_down,
+        }

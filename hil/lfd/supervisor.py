@@ -1,0 +1,79 @@
+"""Faults, HOLD and resume, and how long the device may fail before the process faults.
+
+A fault (device, transducer, air, a phase that cannot go on, the runtime's watchdog) puts the
+phase in FAULT; the outputs are the safe state while it lasts. Once the fault clears, HOLD:
+nothing moves until a ``resume``, then HOME and the interrupted phase again. A failing device
+holds the valves safe at once, but faults the process only after ``io_fault_after_ms`` (a host
+stall of the emulator rides through), or when it is back after being gone that long.
+"""
+
+from __future__ import annotations
+
+from hil.contract import Phase
+from hil.image import InputImage
+from hil.lfd.plan import PhasePlan
+from hil.lfd.steps import EventSink
+
+QUIET = (Phase.FAULT, Phase.HOLD)
+
+
+class Supervisor:
+    def __init__(self, plan: PhasePlan, log: EventSink, period_s: float,
+                 io_fault_after_s: float) -> None:
+        self.plan = plan
+        self.log = log
+        self.period_s = period_s
+        self.io_fault_after_s = io_fault_after_s
+        self.fault: str | None = None
+        self.interrupted: Phase | None = None
+        self.lost_since: int | None = None
+        self.lost_fault: str | None = None
+        """The first fault of the current device outage."""
+
+    def device_ok(self, inputs: InputImage, slot: int) -> bool:
+        """False while the device fails (the caller holds the valves safe)."""
+        if inputs.ok:
+            if self.lost_since is not None:
+                self._back(slot)
+            return True
+        if self.lost_since is None:
+            self.lost_since, self.lost_fault = slot, inputs.fault
+            self.log(f"device fault: {inputs.fault}; valves safe")
+        if (slot - self.lost_since) * self.period_s >= self.io_fault_after_s \
+                and self.plan.phase is not Phase.FAULT:
+            self.enter_fault(f"device: {inputs.fault}", slot)
+        return False
+
+    def _back(self, slot: int) -> None:
+        assert self.lost_since is not None
+        lost_s = (slot - self.lost_since) * self.period_s
+        self.log(f"device back after {lost_s * 1000:.0f} ms")
+        self.lost_since = None
+        # gone for longer than the limit even if no cycle saw it that long (the bridge itself
+        # was stopped meanwhile): the motion was not supervised
+        if lost_s >= self.io_fault_after_s and self.plan.phase not in QUIET:
+            self.enter_fault(f"device: {self.lost_fault} ({lost_s * 1000:.0f} ms)", slot)
+
+    def signals(self, problem: str | None, slot: int) -> None:
+        """After the inputs are read: a problem faults; none clears a fault into HOLD."""
+        if problem is not None:
+            if self.plan.phase is not Phase.FAULT:
+                self.enter_fault(problem, slot)
+        elif self.plan.phase is Phase.FAULT:
+            self.plan.set(Phase.HOLD, slot, f"fault cleared ({self.fault}); holding until resume")
+
+    def enter_fault(self, reason: str, slot: int) -> None:
+        if self.plan.phase not in QUIET:
+            self.interrupted = self.plan.phase if self.plan.phase is not Phase.IDLE else None
+        self.fault = reason
+        self.plan.set(Phase.FAULT, slot, f"fault: {reason}")
+
+    def resume(self, slot: int) -> bool:
+        """From HOLD: home, then the interrupted phase. False in any other phase."""
+        if self.plan.phase is not Phase.HOLD:
+            return False
+        resumed = self.interrupted or Phase.HOME
+        self.plan.again(resumed)
+        self.fault = None
+        self.log(f"resume: home, then {resumed.name}")
+        return True

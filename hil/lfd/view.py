@@ -1,0 +1,47 @@
+"""What the program publishes: one cycle's state, as references taken in the cycle and encoded
+to JSON on the publisher's thread (``hil.offcycle``), so the cycle builds no message."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from hil.image import Position
+from hil.net import Cascade, contradictions
+
+
+@dataclass(frozen=True)
+class ProgramView:
+    slot: int
+    phase: str
+    fault: str | None
+    x: Position | None
+    y: Position | None
+    cascade_x: Cascade
+    inputs_x: list[float]
+    """The cells' applied inputs of the last scan (the cascade replaces these lists each
+    scan, so the references stay as they were)."""
+    outputs_x: list[float]
+    cascade_y: Cascade
+    inputs_y: list[float]
+    outputs_y: list[float]
+
+    def to_json(self, period_s: float, device_ok: bool, outputs: dict[str, bool]
+                ) -> dict[str, Any]:
+        """The state sample: phase, positions (mm), valve outputs, mu_E and mu_ctr per cell
+        (mu_ctr from Eq. (9): mu_E + mu_ctr = applied input + 1/2)."""
+        return {
+            "slot": self.slot,
+            "t_s": self.slot * period_s,
+            "phase": self.phase,
+            "fault": self.fault,
+            "device_ok": device_ok,
+            "position_mm": {a: (None if p is None or not p.usable else p.mm)
+                            for a, p in (("x", self.x), ("y", self.y))},
+            "outputs": outputs,
+            "mu_e": {"x": self.outputs_x, "y": self.outputs_y},
+            "mu_ctr": {"x": contradictions(self.cascade_x.coefficients, self.inputs_x,
+                                           self.outputs_x),
+                       "y": contradictions(self.cascade_y.coefficients, self.inputs_y,
+                                           self.outputs_y)},
+        }

@@ -1,0 +1,176 @@
+"""Plug-ins by name, as python-can finds its interfaces: drivers, emulators, commands, reports.
+
+Four entry-point groups (``[project.entry-points]`` of any installed distribution):
+
+- ``hil.devices``: a ``DevicePlugin``; the profile's ``station.device`` names one;
+- ``hil.emulators``: an ``EmulatorPlugin``; ``station.emulator`` names one, ``hil emulate NAME``
+  runs it;
+- ``hil.commands``: a module with ``add_arguments(parser)`` and ``run(args) -> int``, a ``hil``
+  subcommand of that name;
+- ``hil.reports``: ``draw(out, program, summary) -> list[Path]``, called after a run.
+
+The core imports none of them by name; a third party adds an OPC UA driver, say, by declaring
+it in its own distribution's entry points, without touching ``hil``. A plug-in object is light
+(its module imports no fieldbus library); what it creates is imported when it is created.
+Entry points are the registry: nothing is kept in module-level state here.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
+
+from hil.errors import UserError
+
+if TYPE_CHECKING:
+    from pydantic import BaseModel
+
+    from hil.children import Child
+    from hil.cycle import Clock
+    from hil.device import Device
+    from hil.profile import Profile
+
+DEVICES, EMULATORS, COMMANDS, REPORTS = "hil.devices", "hil.emulators", "hil.commands", \
+    "hil.reports"
+
+
+class DeviceFactory(Protocol):
+    def __call__(self, profile: Profile) -> Device: ...
+
+
+@dataclass(frozen=True)
+class Opened:
+    """A device made from a profile: the device, where it is (for the first line of a run:
+    ``where``, and the bare address an emulator's label is put before), and the clock it runs
+    on (None: the real clock)."""
+
+    device: Device
+    where: str
+    address: str = ""
+    clock: Clock | None = None
+
+
+@dataclass(frozen=True)
+class DevicePlugin:
+    """A driver: the profile tables it reads, and how to open it for a profile."""
+
+    name: str
+    summary: str
+    sections: Mapping[str, type[BaseModel]]
+    open: Any
+    """``open(profile) -> Opened`` (imports the driver module when called)."""
+    emulated: bool = False
+    """The device is an emulated station itself: ``hil run`` starts no emulator for it."""
+
+
+@dataclass
+class Started:
+    """What an emulator started for a run: its processes, the overrides that point the
+    bridge's device at it (a port the OS chose, say), and a label for the first line of the
+    run (empty: the device says where it is)."""
+
+    children: list[Child] = field(default_factory=list)
+    overrides: list[str] = field(default_factory=list)
+    label: str = ""
+
+    def stop(self) -> None:
+        for child in reversed(self.children):
+            child.stop()
+
+
+@dataclass(frozen=True)
+class EmulatorPlugin:
+    """An emulated station: the profile tables it reads, ``hil emulate NAME``, and how
+    ``hil run`` starts it (``station.start_emulator``)."""
+
+    name: str
+    summary: str
+    sections: Mapping[str, type[BaseModel]]
+    add_arguments: Any
+    """``add_arguments(parser)`` for ``hil emulate NAME``."""
+    run: Any
+    """``run(args) -> int`` for ``hil emulate NAME``."""
+    start: Any
+    """``start(profile, overrides: list[str]) -> Started`` for ``hil run``."""
+
+
+def _group(group: str) -> dict[str, Any]:
+    return {ep.name: ep for ep in entry_points(group=group)}
+
+
+def names(group: str) -> list[str]:
+    return sorted(_group(group))
+
+
+def load(group: str, name: str, what: str) -> Any:
+    """The plug-in ``name`` of ``group``; a user's error naming the choices if there is none."""
+    found = _group(group)
+    if name not in found:
+        raise UserError(f"{what} {name!r} is not a registered one ({', '.join(sorted(found))})")
+    try:
+        return found[name].load()
+    except Exception as exc:  # a broken third-party plug-in: name it
+        raise UserError(f"{what} {name!r} ({found[name].value}) cannot be loaded: "
+                        f"{type(exc).__name__}: {exc}") from None
+
+
+def all_of(group: str) -> list[Any]:
+    """Every plug-in of ``group`` that loads (a broken one is left out here; ``load`` names
+    it when it is asked for)."""
+    result = []
+    for ep in _group(group).values():
+        try:
+            result.append(ep.load())
+        except Exception:
+            continue
+    return result
+
+
+def device(name: str) -> DevicePlugin:
+    plugin = load(DEVICES, name, "station.device")
+    if not isinstance(plugin, DevicePlugin):
+        raise UserError(f"station.device {name!r} is not a hil device plug-in")
+    return plugin
+
+
+def emulator(name: str) -> EmulatorPlugin:
+    plugin = load(EMULATORS, name, "station.emulator")
+    if not isinstance(plugin, EmulatorPlugin):
+        raise UserError(f"station.emulator {name!r} is not a hil emulator plug-in")
+    return plugin
+
+
+def sections() -> dict[str, list[type[BaseModel]]]:
+    """Profile table -> the models of every registered plug-in that declares it."""
+    declared: dict[str, list[type[BaseModel]]] = {}
+    for plugin in [*all_of(DEVICES), *all_of(EMULATORS)]:
+        for table, model in getattr(plugin, "sections", {}).items():
+            if model not in declared.setdefault(table, []):
+                declared[table].append(model)
+    return declared
+
+
+class Command(Protocol):
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def run(self, args: argparse.Namespace) -> int: ...
+
+
+def commands() -> dict[str, Any]:
+    """Subcommand name -> its entry point (loaded when the subcommand is used)."""
+    return _group(COMMANDS)
+
+
+def reports() -> Sequence[Any]:
+    return all_of(REPORTS)
+
+
+def draw_reports(out: Path, program: Any, summary: dict[str, Any]) -> list[Path]:
+    paths: list[Path] = []
+    for draw in reports():
+        paths += draw(out, program, summary)
+    return paths

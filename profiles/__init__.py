@@ -1,0 +1,1 @@
+"""The shipped station profiles and the DBC (data, read through importlib.resources)."""
