@@ -7,8 +7,9 @@ emulated station ``[plant]``, ``[tutor]``, and so on. Loading validates the core
 every table of the document with each model that declares it (a table may be read by a driver
 and by the emulator at the other end of the bus, each with its own model), and a key that no
 model declares is an unknown key; the tables of the plug-ins in use are validated even when
-absent, so a missing required key is named. Overrides (``--set key.path=value``, TOML syntax)
-are applied to the parsed document first. Every error names the file, the dotted key and what
+absent, so a missing required key is named, and only theirs are checked across keys (an [io]
+map of a real PLC need not hold the emulator's test-bench words). Overrides
+(``--set key.path=value``, TOML syntax) are applied to the parsed document first. Every error names the file, the dotted key and what
 is wrong with the value, in one line.
 
 ``schema()`` gives the JSON schema of all of it (published as ``profiles/profile.schema.json``
@@ -99,7 +100,8 @@ Text = Annotated[str, AfterValidator(_non_empty)]
 class Table(BaseModel):
     """A profile table: strict types (a TOML string is no number), no unknown keys."""
 
-    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True,
+                              use_attribute_docstrings=True)
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         """Checks across keys (and tables): (dotted key within this table, problem)."""
@@ -328,6 +330,18 @@ class Profile:
         assert isinstance(found, model)
         return found
 
+    def require(self, sections: Mapping[str, type[BaseModel]]) -> None:
+        """Make sure these tables are there and hold together (a plug-in about to run that the
+        profile did not name: ``hil emulate s7`` on a real PLC's profile, say)."""
+        for table, model in sections.items():
+            if (table, model) not in self.tables:
+                assert isinstance(self.tables, dict)
+                self.tables[(table, model)] = _validate(self.path, table, model,
+                                                        self.document.get(table, {}))
+            value = self.tables[(table, model)]
+            if isinstance(value, Table):
+                _raise_problems(self.path, table, value, self)
+
     def file(self, name: str) -> Path:
         """A file the profile names: beside the profile, else a shipped one."""
         path = Path(name)
@@ -404,8 +418,8 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
     profile = Profile(path=path, core=core, document=doc, tables=tables)
     for name in CORE:
         _raise_problems(path, name, getattr(core, name), profile)
-    for (table, _), model_value in tables.items():
-        if isinstance(model_value, Table):
+    for (table, model), model_value in tables.items():  # the checks across keys: in use only
+        if isinstance(model_value, Table) and model in in_use.get(table, ()):
             _raise_problems(path, table, model_value, profile)
     return profile
 
@@ -525,6 +539,7 @@ def schema() -> dict[str, Any]:
             defs.update(part.pop("$defs", {}))
             merged["properties"].update(part.get("properties", {}))
         document["properties"][table] = merged
+    document["additionalProperties"] = False
     return document
 
 

@@ -165,7 +165,7 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
 
             telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
                                   lambda: runtime_ref["rt"].status if "rt" in runtime_ref
-                                  else {}, inbox)
+                                  else {}, inbox, profile_mod.schema())
         journal = Journal(out / "journal.jsonl", profile.path, profile.document)
         runtime = Runtime(program, device, clock, journal=journal, telemetry=telemetry,
                           inbox=inbox, progress=say, injection=injection)

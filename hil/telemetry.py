@@ -7,7 +7,8 @@ Key space (every sample is a JSON object with ``seq``, a counter per key, and ``
 - ``hil/<station>/stats``    cycle statistics once a second, with ``telemetry_dropped``
 - ``hil/<station>/event``    phase changes, strokes learned, faults, rejected commands
 - ``hil/<station>/summary``  the learned transition states and the imitation report, at the end
-- ``hil/<station>/profile``  queryable: the station's profile (JSON)
+- ``hil/<station>/profile``  queryable: the station's profile (JSON); ``.../profile/schema``
+  its JSON schema
 - ``hil/<station>/status``   queryable: phase, fault, cycle statistics now
 - ``hil/<station>/command``  subscribed: payloads go to a ``hil.commands.Inbox``
 
@@ -89,7 +90,8 @@ def listening_locators(session: zenoh.Session, mode: str) -> list[str]:
 
 class Telemetry:
     def __init__(self, config: TelemetryConfig, station: str, profile_json: dict[str, Any],
-                 status: Callable[[], dict[str, Any]], inbox: Inbox | None = None) -> None:
+                 status: Callable[[], dict[str, Any]], inbox: Inbox | None = None,
+                 profile_schema: dict[str, Any] | None = None) -> None:
         self.config = config
         self.prefix = f"hil/{station}"
         listen = config.listen if config.mode != "client" else ()
@@ -116,10 +118,15 @@ class Telemetry:
             for kind in KINDS
         }
         profile_bytes = json.dumps(profile_json).encode()
+        schema_bytes = json.dumps(profile_schema or {}).encode()
         self._queryables = [
             self.session.declare_queryable(
                 f"{self.prefix}/profile",
                 lambda q: q.reply(q.key_expr, profile_bytes,
+                                  encoding=zenoh.Encoding.APPLICATION_JSON)),
+            self.session.declare_queryable(
+                f"{self.prefix}/profile/schema",
+                lambda q: q.reply(q.key_expr, schema_bytes,
                                   encoding=zenoh.Encoding.APPLICATION_JSON)),
             self.session.declare_queryable(
                 f"{self.prefix}/status",

@@ -86,3 +86,34 @@ def test_hil_run_with_a_bad_profile_exits_2_with_one_line(tmp_path):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in r.stderr
     assert str(path) in lines[0] and "lfd.lf" in lines[0] and "1.5" in lines[0]
+
+
+# --- the schema -----------------------------------------------------------------------------
+
+
+def test_the_published_schema_is_the_one_the_code_gives():
+    assert (PROFILE_DIR / "profile.schema.json").read_text() == profile.schema_text(), \
+        "profiles/profile.schema.json is stale: hil profile --schema > profiles/profile.schema.json"
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_every_shipped_profile_meets_the_json_schema(path):
+    import tomllib
+
+    import jsonschema
+
+    jsonschema.validate(tomllib.loads(path.read_text()), profile.schema())
+
+
+@pytest.mark.parametrize(("key", "value"), [("cycle", {"period_ms": "fast"}),
+                                            ("lfd", {"lf": 0}), ("plant", {"sede": 2}),
+                                            ("modbs", {})])
+def test_a_bad_profile_fails_the_json_schema_too(key, value):
+    import tomllib
+
+    import jsonschema
+
+    doc = tomllib.loads(DEFAULT_PROFILE.read_text())
+    doc.setdefault(key, {}).update(value)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(doc, profile.schema())

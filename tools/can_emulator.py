@@ -18,7 +18,7 @@ from typing import Any, cast
 
 import can
 import cantools
-from hil_tools.plugins import CanNodesConfig
+from hil_tools.plugins import CAN_NODES, CanNodesConfig
 from hil_tools.station.plc import Station
 
 from hil import profile as profile_mod
@@ -160,8 +160,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     profile = profile_mod.load(args.profile, args.set)
-    if ("can", CanNodesConfig) not in profile.tables:
-        raise UserError(f"{profile.path}: no [can] table: which bus are the nodes on?")
+    profile.require(CAN_NODES.sections)
     c = profile.section("can", CanNodesConfig)
     try:
         bus = open_bus(c)

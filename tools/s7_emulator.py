@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from hil_tools import serving
-from hil_tools.plugins import EmulatedIo
+from hil_tools.plugins import S7, EmulatedIo
 from hil_tools.station.plc import READ_ONLY, Station
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ExceptionResponse, ModbusPDU
@@ -168,8 +168,7 @@ def run(args: argparse.Namespace) -> int:
     logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     if not 0 <= args.port <= 65535:
         raise UserError(f"--port {args.port}: not a TCP port")
-    if ("io", EmulatedIo) not in profile.tables:
-        raise UserError(f"{profile.path}: no [io] address map for the S7 emulator to serve")
+    profile.require(S7.sections)
     try:
         asyncio.run(serve(profile, args.port))
     except OSError as exc:

@@ -1,0 +1,99 @@
+"""The house: the layers hold (import-linter's contracts in pyproject.toml), no module of the
+core names a driver or a tool even in a string, and a driver registered by a third party
+through an entry point is chosen by ``station.device`` and runs the process."""
+
+import ast
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+HIL = [sys.executable, "-m", "hil.cli"]
+
+
+def test_the_import_contracts_hold():
+    lint = Path(sys.executable).with_name("lint-imports")
+    r = subprocess.run([str(lint)], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "3 kept, 0 broken" in r.stdout
+
+
+def strings_and_imports(path: Path):
+    tree = ast.parse(path.read_text(), str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            yield node.lineno, node.value
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            yield node.lineno, node.module
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "hil").rglob("*.py")),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_no_core_module_names_a_driver_or_a_tool(path):
+    """Not by import, not through ``import_module("...")`` or any other string."""
+    for line, text in strings_and_imports(path):
+        for edge in ("hil_devices", "hil_tools", "devices.", "tools."):
+            assert not text.startswith(edge), f"{path.name}:{line} names {text!r}"
+
+
+@pytest.mark.parametrize("folder", ["devices", "tools"])
+def test_the_repository_folders_are_not_imported_by_their_folder_names(folder):
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        for line, text in strings_and_imports(path):
+            assert not text.startswith(f"{folder}."), f"{path}:{line} imports {text!r}"
+
+
+DRIVER = '''
+"""A third party's driver: the in-process station under another name, counting its cycles."""
+from hil.plugins import DevicePlugin, Opened
+from hil.cycle import VirtualClock
+
+
+def open_echo(profile):
+    from hil_tools.station.in_process import SimDevice
+
+    class Counting(SimDevice):
+        cycles = 0
+
+        def _read(self):
+            Counting.cycles += 1
+            return super()._read()
+
+        def _on_shutdown(self):
+            print(f"echo driver: {Counting.cycles} cycles")
+
+    device = Counting(profile)
+    return Opened(device, "the echo driver", clock=VirtualClock(device.advance))
+
+
+PLUGIN = DevicePlugin("echo", "a driver of a third party", {}, open_echo, emulated=True)
+'''
+
+
+def test_a_driver_registered_through_an_entry_point_runs_the_process(tmp_path):
+    (tmp_path / "echo_driver.py").write_text(textwrap.dedent(DRIVER))
+    dist = tmp_path / "echo_driver-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: echo-driver\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[hil.devices]\necho = echo_driver:PLUGIN\n")
+    env = {"PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    r = subprocess.run([*HIL, "run", "--no-plots", "--out", str(tmp_path / "out"),
+                        "--set", 'station.device="echo"', "--set", 'lfd.demonstration="simulation"'],
+                       capture_output=True, text=True, timeout=180, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "station gantry1: the echo driver, cycle 10 ms" in r.stdout
+    cycles = int(r.stdout.split("echo driver: ")[1].split()[0])
+    assert cycles > 100
+
+
+def test_an_unknown_device_is_named_with_the_registered_ones(tmp_path):
+    r = subprocess.run([*HIL, "run", "--out", str(tmp_path), "--set", 'station.device="opcua"'],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "key station.device: 'opcua' is not a registered one (can, modbus, sim)" in r.stderr
