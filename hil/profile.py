@@ -9,8 +9,8 @@ and by the emulator at the other end of the bus, each with its own model), and a
 model declares is an unknown key; the tables of the plug-ins in use are validated even when
 absent, so a missing required key is named, and only theirs are checked across keys (an [io]
 map of a real PLC need not hold the emulator's test-bench words). Overrides
-(``--set key.path=value``, TOML syntax) are applied to the parsed document first. Every error names the file, the dotted key and what
-is wrong with the value, in one line.
+(``--set key.path=value``, TOML syntax) are applied to the parsed document first. Every error
+names the file, the dotted key and what is wrong with the value, in one line.
 
 ``schema()`` gives the JSON schema of all of it (published as ``profiles/profile.schema.json``
 and served by the ``profile`` queryable).
