@@ -126,7 +126,10 @@ class FakePlc:
                 for chunk in answer:
                     if chunk is CLOSE:
                         return
-                    conn.sendall(chunk)
+                    try:
+                        conn.sendall(chunk)
+                    except OSError:  # the client hung up first: serve the next connection
+                        return
                     time.sleep(0.0005)
 
     @property

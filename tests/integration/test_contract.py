@@ -67,17 +67,17 @@ class CanStation:
                                 port=port)
 
     def advance(self):
-        pass
+        time.sleep(PERIOD_S)  # the nodes run in their own process: give them a cycle
 
     def seen(self):
+        while self.observer.recv(timeout=0) is not None:  # what was said before now
+            pass
         latest = {}
-        deadline = time.monotonic() + 1.0
-        while len(latest) < 2 and time.monotonic() < deadline:
-            m = self.observer.recv(timeout=0.1)
+        deadline = time.monotonic() + 1.0  # feedback every 20 ms, the workpiece every 40 ms
+        while (len(latest) < 2 or time.monotonic() < deadline - 0.8) and \
+                time.monotonic() < deadline:
+            m = self.observer.recv(timeout=0.05)
             if m is not None and m.arbitration_id in (0x281, 0x184):
-                latest[m.arbitration_id] = self.db.decode_message(m.arbitration_id, m.data)
-        while (m := self.observer.recv(timeout=0)) is not None:  # the newest of each
-            if m.arbitration_id in (0x281, 0x184):
                 latest[m.arbitration_id] = self.db.decode_message(m.arbitration_id, m.data)
         driven = {n: bool(latest[0x281][n]) for n in (*FORCED_OFF, MAGNET)}
         return driven, bool(latest[0x184]["workpiece_held"])

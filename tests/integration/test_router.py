@@ -45,7 +45,9 @@ def start_router(listen="tcp/127.0.0.1:0"):
 def test_every_summary_reaches_the_router_before_the_bridge_exits(tmp_path):
     """The router's own subscriber is looked at the moment each bridge has exited, with no
     grace period: the bridge confirmed delivery to the router before it went (twenty runs);
-    a watcher one hop further gets each summary too."""
+    a watcher one hop further gets each summary too. (The old test failed one run in three
+    because zenoh-python hands a callback's samples to a Python thread of their own by
+    default, so the router could have a sample that its callback had not seen yet.)"""
     router = zenoh.open(session_config("router", ["tcp/127.0.0.1:0"], []))
     at_router, lock = [], threading.Lock()
 
@@ -53,7 +55,9 @@ def test_every_summary_reaches_the_router_before_the_bridge_exits(tmp_path):
         with lock:
             at_router.append((str(sample.key_expr), json.loads(sample.payload.to_string())))
 
-    sub = router.declare_subscriber("hil/**", on_sample)
+    # called in the router's network thread (not handed to a Python thread, zenoh-python's
+    # default): a sample is in the list before the router handles what came after it
+    sub = router.declare_subscriber("hil/**", zenoh.handlers.Callback(on_sample, indirect=False))
     endpoint = listening_locators(router, "router")[0]
     watcher = Watcher(endpoint, "*")
     try:
