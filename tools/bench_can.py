@@ -74,7 +74,7 @@ def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
     hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub")
     send = None
     try:
-        port = int(hub.ready.group(1))
+        port = hub.port()
         config = profile_mod.load(profile_mod.PROFILE_DIR / "gantry-can-emulated.toml",
                                   [f"can.port={port}", "can.stale_ms=1000",
                                    "can.feedback_stale_ms=1000"])

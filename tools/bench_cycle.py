@@ -153,7 +153,7 @@ def io_comparison(cycles: int) -> dict[str, Any]:
     profile_mod.load()
     emulator = Child(["emulate", "s7", "--port", "0"], LISTENING, "S7 emulator")
     try:
-        port = int(emulator.ready.group(1))
+        port = emulator.port()
         config = profile_mod.load(overrides=[f"modbus.port={port}", "modbus.timeout_ms=4"])
         modbus = config.section("modbus", ModbusConfig)
         device = S7ModbusDevice(modbus, config.section("io", IoMap), config.cycle.period_s)

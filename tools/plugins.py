@@ -106,7 +106,7 @@ def s7_run(args: argparse.Namespace) -> int:
 def s7_start(profile: Profile, overrides: list[str]) -> Started:
     child = Child([*emulator_args("s7", profile, overrides), "--port", "0"], LISTENING,
                   "S7 emulator")
-    return Started([child], [f"modbus.port={child.ready.group(1)}"],
+    return Started([child], [f"modbus.port={child.port()}"],
                    f"S7 emulator (pid {child.pid})")
 
 
@@ -137,7 +137,7 @@ def can_start(profile: Profile, overrides: list[str]) -> Started:
     if nodes.interface == "socketcand" and nodes.start_hub:
         hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub")
         started.children.append(hub)
-        started.overrides.append(f"can.port={hub.ready.group(1)}")
+        started.overrides.append(f"can.port={hub.port()}")
         extra += started.overrides
     try:
         started.children.append(Child(emulator_args("can", profile, extra),

@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
-import queue
 import re
-import signal
 import subprocess
 import sys
 import threading
@@ -16,6 +13,7 @@ from pathlib import Path
 import zenoh
 
 from hil import journal
+from hil.children import Child
 from hil.telemetry import session_config
 
 HIL = [sys.executable, "-m", "hil.cli"]
@@ -30,69 +28,26 @@ MARGIN_S = 30
 """What a test waits beyond a bridge's own limit: its shutdown, the summary, the plots."""
 
 
-class Process:
-    """A child process whose stdout lines are collected by a thread, with bounded waits."""
+class Process(Child):
+    """``hil ARGS`` as the tests run it: every line kept, bounded waits that fail the test,
+    and ``stop`` kills its whole session at once (the project's one launcher underneath)."""
 
     def __init__(self, args: list[str], name: str, log: Path | None = None,
                  env: dict[str, str] | None = None) -> None:
-        self.name = name
-        # HIL_PARENT_PID: the process dies with the test process, even a killed one
-        self.popen = subprocess.Popen([*HIL, *args], stdout=subprocess.PIPE,
-                                      stderr=subprocess.STDOUT, text=True, bufsize=1,
-                                      start_new_session=True, env={
-                                          **os.environ, **(env or {}),
-                                          "HIL_PARENT_PID": str(os.getpid())})
-        self.lines: list[str] = []
-        self._new: queue.Queue[str] = queue.Queue()
-        self._log = log.open("w") if log else None
-        self._thread = threading.Thread(target=self._pump, daemon=True)
-        self._thread.start()
+        super().__init__(args, None, name, env=env, log=log)
 
-    def _pump(self) -> None:
-        assert self.popen.stdout is not None
-        for line in self.popen.stdout:
-            line = line.rstrip("\n")
-            self.lines.append(line)
-            self._new.put(line)
-            if self._log:
-                self._log.write(line + "\n")
-                self._log.flush()
+    @property
+    def popen(self) -> subprocess.Popen[str]:
+        return self.process
 
     def wait_for(self, pattern: str, timeout: float) -> re.Match[str]:
-        """The first line (already seen or new) matching ``pattern``."""
-        regex = re.compile(pattern)
-        for line in list(self.lines):
-            if m := regex.search(line):
-                return m
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                line = self._new.get(timeout=0.1)
-            except queue.Empty:
-                if self.popen.poll() is not None and self._new.empty():
-                    break
-                continue
-            if m := regex.search(line):
-                return m
-        raise AssertionError(f"{self.name}: no line matching {pattern!r} within {timeout} s; "
-                             f"last lines:\n" + "\n".join(self.lines[-25:]))
+        try:
+            return super().wait_for(pattern, timeout)
+        except TimeoutError as exc:
+            raise AssertionError(str(exc)) from None
 
-    def wait(self, timeout: float) -> int:
-        rc = self.popen.wait(timeout)
-        self._thread.join(5)
-        return rc
-
-    def signal(self, sig: int) -> None:
-        if self.popen.poll() is None:
-            os.kill(self.popen.pid, sig)
-
-    def stop(self) -> None:
-        if self.popen.poll() is None:
-            os.killpg(self.popen.pid, signal.SIGKILL)
-            self.popen.wait(10)
-        self._thread.join(5)
-        if self._log:
-            self._log.close()
+    def stop(self, kill: bool = True) -> int | None:
+        return super().stop(kill=kill)
 
 
 def start_emulator(*args: str, port: int = 0) -> tuple[Process, int]:
