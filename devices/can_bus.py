@@ -34,7 +34,6 @@ import can
 from hil_devices.can_frames import DbcError, decode, load_dbc
 from hil_devices.plugins import CanConfig
 
-from hil.backoff import Backoff
 from hil.contract import INPUT_BITS, MAGNET, OUTPUT_BITS
 from hil.device import Device, DeviceConfigurationError, DeviceOperationError
 from hil.image import InputImage, OutputImage
@@ -102,7 +101,7 @@ class CanDevice(Device):
         self.reopens = 0
         self.bus_off = False
         self.values: dict[str, dict[str, float]] = {}
-        self.backoff = Backoff(config.reconnect_delay_s, config.reconnect_delay_max_s)
+        self.backoff = config.backoff()
         self._tx_counter = 0
 
     def _on_configure(self) -> None:

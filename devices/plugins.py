@@ -11,15 +11,16 @@ from typing import Annotated, Any
 
 from pydantic import AfterValidator, Field
 
+from hil.backoff import ReconnectConfig
 from hil.contract import BRIDGE_WORDS, INPUT_BITS, OUTPUT_BITS, POSITION_WORDS
 from hil.plugins import DevicePlugin, Opened
-from hil.profile import Profile, Range, Table, Text
+from hil.profile import Profile, Range, Seconds, Table, Text
 
 Port = Annotated[int, Range(0, 65535)]
 Address = Annotated[int, Range(0, 65535)]
 
 
-class ModbusConfig(Table):
+class ModbusConfig(ReconnectConfig):
     """Where the PLC's MB_SERVER is, and how long to wait for it."""
 
     host: Text = "127.0.0.1"
@@ -27,23 +28,11 @@ class ModbusConfig(Table):
     unit_id: Annotated[int, Range(0, 255)] = 1
     timeout_ms: Annotated[float, Range(0.1, 10000)] = 3.0
     """Per request."""
-    reconnect_delay_ms: Annotated[float, Range(1)] = 50.0
-    reconnect_delay_max_ms: Annotated[float, Range(1)] = 1000.0
     io_budget_ms: Annotated[float, Range(0.1, 1e6)] | None = None
     """What one cycle's reads and writes may take, retries of a busy PLC included (default:
     80 % of the cycle)."""
 
-    @property
-    def timeout_s(self) -> float:
-        return float(self.timeout_ms) / 1000
-
-    @property
-    def reconnect_delay_s(self) -> float:
-        return float(self.reconnect_delay_ms) / 1000
-
-    @property
-    def reconnect_delay_max_s(self) -> float:
-        return float(self.reconnect_delay_max_ms) / 1000
+    timeout_s = Seconds("timeout_ms")
 
     def io_budget_s(self, period_s: float) -> float:
         return float(self.io_budget_ms) / 1000 if self.io_budget_ms else 0.8 * period_s
@@ -60,9 +49,7 @@ class ModbusConfig(Table):
                                  f"failed write) does not fit in the I/O budget of "
                                  f"{budget_ms:g} ms (modbus.io_budget_ms; the cycle is "
                                  f"{period_ms:g} ms)")
-        if self.reconnect_delay_max_ms < self.reconnect_delay_ms:
-            yield "reconnect_delay_max_ms", (f"{self.reconnect_delay_max_ms:g} ms is shorter "
-                                             f"than reconnect_delay_ms")
+        yield from super().problems(profile)
 
 
 AREAS = {"discrete_inputs": INPUT_BITS, "coils": OUTPUT_BITS,
@@ -103,7 +90,7 @@ def _interface(name: str) -> str:
     return name
 
 
-class CanConfig(Table):
+class CanConfig(ReconnectConfig):
     """A python-can bus and the timing of the station's nodes, as the driver sees them."""
 
     interface: Annotated[str, AfterValidator(_interface)] = "socketcand"
@@ -117,28 +104,10 @@ class CanConfig(Table):
     stale_ms: Annotated[float, Range(1)] = 50.0
     feedback_stale_ms: Annotated[float, Range(1)] = 100.0
     transducer_period_ms: Annotated[float, Range(0.5)] = 10.0
-    reconnect_delay_ms: Annotated[float, Range(1)] = 50.0
-    reconnect_delay_max_ms: Annotated[float, Range(1)] = 1000.0
 
-    @property
-    def stale_s(self) -> float:
-        return float(self.stale_ms) / 1000
-
-    @property
-    def feedback_stale_s(self) -> float:
-        return float(self.feedback_stale_ms) / 1000
-
-    @property
-    def transducer_period_s(self) -> float:
-        return float(self.transducer_period_ms) / 1000
-
-    @property
-    def reconnect_delay_s(self) -> float:
-        return float(self.reconnect_delay_ms) / 1000
-
-    @property
-    def reconnect_delay_max_s(self) -> float:
-        return float(self.reconnect_delay_max_ms) / 1000
+    stale_s = Seconds("stale_ms")
+    feedback_stale_s = Seconds("feedback_stale_ms")
+    transducer_period_s = Seconds("transducer_period_ms")
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         if not profile.file(self.dbc).is_file():
@@ -146,9 +115,7 @@ class CanConfig(Table):
         if self.stale_ms <= self.transducer_period_ms:
             yield "stale_ms", (f"{self.stale_ms:g} ms is not longer than the transducer period "
                                f"{self.transducer_period_ms:g} ms")
-        if self.reconnect_delay_max_ms < self.reconnect_delay_ms:
-            yield "reconnect_delay_max_ms", (f"{self.reconnect_delay_max_ms:g} ms is shorter "
-                                             f"than reconnect_delay_ms")
+        yield from super().problems(profile)
 
 
 def open_modbus(profile: Profile) -> Opened:

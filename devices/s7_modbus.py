@@ -37,7 +37,6 @@ from hil_devices.modbus_tcp import (
 )
 from hil_devices.plugins import IoMap, ModbusConfig
 
-from hil.backoff import Backoff
 from hil.contract import BRIDGE_WORDS
 from hil.device import (
     Device,
@@ -106,7 +105,7 @@ class S7ModbusDevice(Device):
         self.failures = 0
         self.timeouts_in_a_row = 0
         self.busy_retries = 0
-        self.backoff = Backoff(config.reconnect_delay_s, config.reconnect_delay_max_s)
+        self.backoff = config.backoff()
         self._last = InputImage({}, {}, {}, ok=False, fault="not read yet")
         self._budget_end = 0.0
 

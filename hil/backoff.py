@@ -8,7 +8,11 @@ misbehaving peer accepts and then abuses.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Annotated
+
+from hil.profile import Profile, Range, Seconds, Table
 
 
 @dataclass
@@ -41,3 +45,21 @@ class Backoff:
 
     def wait_s(self, now: float) -> float:
         return max(0.0, self.retry_at - now)
+
+
+class ReconnectConfig(Table):
+    """The backoff of a driver's reconnects, as a profile table's keys (both fieldbus drivers
+    inherit them)."""
+
+    reconnect_delay_ms: Annotated[float, Range(1)] = 50.0
+    reconnect_delay_max_ms: Annotated[float, Range(1)] = 1000.0
+    reconnect_delay_s = Seconds("reconnect_delay_ms")
+    reconnect_delay_max_s = Seconds("reconnect_delay_max_ms")
+
+    def backoff(self) -> Backoff:
+        return Backoff(self.reconnect_delay_s, self.reconnect_delay_max_s)
+
+    def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
+        if self.reconnect_delay_max_ms < self.reconnect_delay_ms:
+            yield "reconnect_delay_max_ms", (f"{self.reconnect_delay_max_ms:g} ms is shorter "
+                                             f"than reconnect_delay_ms")

@@ -97,11 +97,22 @@ def _non_empty(value: str) -> str:
 Text = Annotated[str, AfterValidator(_non_empty)]
 
 
+class Seconds:
+    """A table's ``*_ms`` (or ``*_us``) key in seconds: ``period_s = Seconds("period_ms")``."""
+
+    def __init__(self, key: str) -> None:
+        self.key = key
+        self.scale = 1e6 if key.endswith("_us") else 1000.0
+
+    def __get__(self, table: object, owner: type | None = None) -> float:
+        return float(getattr(table, self.key)) / self.scale
+
+
 class Table(BaseModel):
     """A profile table: strict types (a TOML string is no number), no unknown keys."""
 
     model_config = ConfigDict(strict=True, extra="forbid", frozen=True,
-                              use_attribute_docstrings=True)
+                              use_attribute_docstrings=True, ignored_types=(Seconds,))
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         """Checks across keys (and tables): (dotted key within this table, problem)."""
@@ -134,21 +145,10 @@ class CycleConfig(Table):
     io_fault_after_ms: Annotated[float, Range(0, 1e6)] = 150.0
     """How long the device may fail before the process faults (valves are safe meanwhile)."""
 
-    @property
-    def period_s(self) -> float:
-        return float(self.period_ms) / 1000
-
-    @property
-    def spin_s(self) -> float:
-        return float(self.spin_us) / 1e6
-
-    @property
-    def max_cycle_s(self) -> float:
-        return float(self.max_cycle_ms) / 1000
-
-    @property
-    def io_fault_after_s(self) -> float:
-        return float(self.io_fault_after_ms) / 1000
+    period_s = Seconds("period_ms")
+    spin_s = Seconds("spin_us")
+    max_cycle_s = Seconds("max_cycle_ms")
+    io_fault_after_s = Seconds("io_fault_after_ms")
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         if self.spin_us > self.period_ms * 1000:
@@ -220,29 +220,12 @@ class LfdConfig(Table):
         if self.max_pulse_ms < self.min_pulse_ms:
             yield "max_pulse_ms", f"{self.max_pulse_ms:g} is shorter than min_pulse_ms"
 
-    @property
-    def settle_s(self) -> float:
-        return float(self.settle_ms) / 1000
-
-    @property
-    def stop_time_s(self) -> float:
-        return float(self.stop_time_ms) / 1000
-
-    @property
-    def move_timeout_s(self) -> float:
-        return float(self.move_timeout_ms) / 1000
-
-    @property
-    def z_time_s(self) -> float:
-        return float(self.z_time_ms) / 1000
-
-    @property
-    def min_pulse_s(self) -> float:
-        return float(self.min_pulse_ms) / 1000
-
-    @property
-    def max_pulse_s(self) -> float:
-        return float(self.max_pulse_ms) / 1000
+    settle_s = Seconds("settle_ms")
+    stop_time_s = Seconds("stop_time_ms")
+    move_timeout_s = Seconds("move_timeout_ms")
+    z_time_s = Seconds("z_time_ms")
+    min_pulse_s = Seconds("min_pulse_ms")
+    max_pulse_s = Seconds("max_pulse_ms")
 
 
 ENDPOINT_PROTOCOLS = ("tcp/", "udp/", "unixsock-stream/", "quic/", "tls/")

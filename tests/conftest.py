@@ -51,3 +51,21 @@ def no_threads_left_behind(request):
             break
         time.sleep(0.02)
     assert not left, f"threads left behind: {[t.name for t in left]}"
+
+
+@pytest.fixture
+def plc():
+    """``plc(script)`` starts a scripted Modbus/TCP server (tests/modbus_fakes.py); every one
+    started is closed after the test."""
+    from modbus_fakes import FakePlc
+
+    servers = []
+
+    def start(script):
+        server = FakePlc(script)
+        servers.append(server)
+        return server
+
+    yield start
+    for server in servers:
+        server.close()

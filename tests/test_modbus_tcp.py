@@ -20,7 +20,7 @@ from hil_devices.modbus_tcp import (
 )
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from modbus_fakes import FakePlc, exception_reply, frame, good_reply
+from modbus_fakes import exception_reply, frame, good_reply
 from pymodbus.framer import FramerSocket
 from pymodbus.pdu import DecodePDU
 from pymodbus.pdu.bit_message import ReadDiscreteInputsRequest, WriteMultipleCoilsRequest
@@ -115,20 +115,6 @@ def test_decoders_check_byte_counts():
     with pytest.raises(Exception, match="does not carry 16 bits"):
         decode_bits(b"\x02\x01\xff", 16, "FC2")
     assert decode_bits(b"\x02\x02\x05\x80", 16, "FC2")[:3] == [True, False, True]
-
-
-@pytest.fixture
-def plc(request):
-    servers = []
-
-    def start(script):
-        s = FakePlc(script)
-        servers.append(s)
-        return s
-
-    yield start
-    for s in servers:
-        s.close()
 
 
 def client_for(server, timeout=0.2):

@@ -8,7 +8,7 @@ import time
 
 import pytest
 from hil_devices.s7_modbus import MAX_TIMEOUTS, S7ModbusDevice
-from modbus_fakes import CLOSE, FakePlc, exception_reply, good_reply
+from modbus_fakes import CLOSE, exception_reply, good_reply
 from tables import io, modbus
 
 from hil import profile
@@ -27,20 +27,6 @@ def device_for(server, *extra):
     d = S7ModbusDevice(modbus(p), io(p), p.cycle.period_s)
     d.configure()
     return d, p
-
-
-@pytest.fixture
-def plc():
-    servers = []
-
-    def start(script):
-        s = FakePlc(script)
-        servers.append(s)
-        return s
-
-    yield start
-    for s in servers:
-        s.close()
 
 
 def cycles(device, seconds, outputs=None):

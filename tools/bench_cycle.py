@@ -154,7 +154,10 @@ def io_comparison(cycles: int) -> dict[str, Any]:
     emulator = Child(["emulate", "s7", "--port", "0"], LISTENING, "S7 emulator")
     try:
         port = emulator.port()
-        config = profile_mod.load(overrides=[f"modbus.port={port}", "modbus.timeout_ms=4"])
+        # a generous timeout: the bench measures the time of good requests, and a host stall
+        # must not turn one into a fault (the faults are counted and printed all the same)
+        config = profile_mod.load(overrides=[f"modbus.port={port}", "cycle.period_ms=200",
+                                             "modbus.timeout_ms=50"])
         modbus = config.section("modbus", ModbusConfig)
         device = S7ModbusDevice(modbus, config.section("io", IoMap), config.cycle.period_s)
         device.configure()

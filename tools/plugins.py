@@ -18,7 +18,7 @@ from hil.children import LISTENING, Child
 from hil.contract import BRIDGE_WORDS, INPUT_BITS, OUTPUT_BITS, POSITION_WORDS
 from hil.cycle import VirtualClock
 from hil.plugins import DevicePlugin, EmulatorPlugin, Opened, Started
-from hil.profile import Profile, Range, Table, Text
+from hil.profile import Profile, Range, Seconds, Table, Text
 
 Address = Annotated[int, Range(0, 65535)]
 
@@ -57,13 +57,8 @@ class CanNodesConfig(Table):
     start_hub: bool = False
     """``hil run`` starts a socketcand-protocol hub for the bus (test bench, no SocketCAN)."""
 
-    @property
-    def transducer_period_s(self) -> float:
-        return float(self.transducer_period_ms) / 1000
-
-    @property
-    def valve_timeout_s(self) -> float:
-        return float(self.valve_timeout_ms) / 1000
+    transducer_period_s = Seconds("transducer_period_ms")
+    valve_timeout_s = Seconds("valve_timeout_ms")
 
 
 def emulator_args(kind: str, profile: Profile, overrides: list[str]) -> list[str]:

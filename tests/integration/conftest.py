@@ -45,3 +45,15 @@ def no_process_left_behind():
         with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
     assert not left, f"processes left behind by the tests: {left}"
+
+
+@pytest.fixture
+def procs():
+    """What a test started (processes, clients): stopped or closed after it, last first."""
+    started = []
+    yield started
+    for p in reversed(started):
+        if hasattr(p, "stop"):
+            p.stop()
+        else:
+            p.close()

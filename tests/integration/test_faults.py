@@ -4,7 +4,6 @@ transducer wire, Ctrl-C while the axes move."""
 import signal
 import time
 
-import pytest
 from pymodbus.client import ModbusTcpClient
 from tables import emulated_io, io, plant
 
@@ -56,17 +55,6 @@ def started(tmp_path, procs):
     client.connect()
     procs.append(client)
     return emulator, port, bridge, client
-
-
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in started:
-        if isinstance(p, Process):
-            p.stop()
-        else:
-            p.close()
 
 
 def test_emulator_killed_and_restarted(tmp_path, procs):

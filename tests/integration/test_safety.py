@@ -67,17 +67,6 @@ class Killed:
         self.popen.wait(10)
 
 
-@pytest.fixture
-def procs():
-    started = []
-    yield started
-    for p in reversed(started):
-        if isinstance(p, Process):
-            p.stop()
-        else:
-            p.close()
-
-
 def alive(pid):
     try:
         os.kill(pid, 0)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from hil.profile import Profile, Range, Table
+from hil.profile import Profile, Range, Seconds, Table
 
 EMULATOR_WORDS = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiece_held",
                   "fault_inject", "requests", "exceptions")
@@ -41,13 +41,8 @@ class PlantConfig(Table):
     watchdog_ms: Annotated[float, Range(1)] = 200.0
     """Heartbeat unchanged this long: the valves drop to the safe state."""
 
-    @property
-    def step_s(self) -> float:
-        return float(self.step_ms) / 1000
-
-    @property
-    def watchdog_s(self) -> float:
-        return float(self.watchdog_ms) / 1000
+    step_s = Seconds("step_ms")
+    watchdog_s = Seconds("watchdog_ms")
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         for key, axis in (("x", self.x), ("y", self.y)):
@@ -64,13 +59,8 @@ class TutorConfig(Table):
     short_every: Annotated[int, Range(0, 10**6)] = 4
     short_mm: Annotated[float, Range(0)] = 25.0
 
-    @property
-    def reaction_s(self) -> float:
-        return float(self.reaction_ms) / 1000
-
-    @property
-    def pause_s(self) -> float:
-        return float(self.pause_ms) / 1000
+    reaction_s = Seconds("reaction_ms")
+    pause_s = Seconds("pause_ms")
 
 
 STATION_TABLES: dict[str, type[Table]] = {"plant": PlantConfig, "tutor": TutorConfig}
