@@ -27,7 +27,18 @@ vcan-vm: $(STAMP)
 		$(PY) -m hil_tools.vcan_vm prepare && $(PY) -m hil_tools.vcan_vm run; \
 	fi
 
-test: $(STAMP)
+# mypy cannot follow the editable install's finder: it finds devices/ and tools/ under their
+# installed names through these links
+MYPY_LINKS := .cache/mypy/hil_devices .cache/mypy/hil_tools
+
+.cache/mypy/hil_%:
+	mkdir -p .cache/mypy
+	ln -sfn ../../$* $@
+
+.cache/mypy/hil_devices: | devices
+.cache/mypy/hil_tools: | tools
+
+test: $(STAMP) $(MYPY_LINKS)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 	$(MAKE) --no-print-directory vcan-vm

@@ -35,6 +35,7 @@ def run(tmp_path_factory):
         events = Events(endpoint)
         events.wait_event(r"phase DEMO_X", 30)
         queried = {"profile": events.get("hil/gantry1/profile"),
+                   "schema": events.get("hil/gantry1/profile/schema"),
                    "status": events.get("hil/gantry1/status")}
         rc = bridge.wait(TELEOP_RUN_S + MARGIN_S)
         watcher_rc = watcher.wait(60)
@@ -107,6 +108,12 @@ def test_queryables_serve_profile_and_status(run):
     assert q["profile"]["station"]["name"] == "gantry1"
     assert q["profile"]["io"]["coils"]["x_extend"] == 0
     assert q["status"]["phase"] in ("DEMO_X", "HOME", "UNLEARN")
+    # the schema beside the document: the core's tables and the plug-ins'
+    assert {"station", "cycle", "lfd", "modbus", "io", "can", "plant"} <= set(
+        q["schema"]["properties"])
+    import jsonschema
+
+    jsonschema.validate(q["profile"], q["schema"])
     assert "lateness_p99_us" in q["status"]
 
 
