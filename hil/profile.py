@@ -135,6 +135,9 @@ class StationConfig(Table):
     emulator: Text = "s7"
     """A registered emulator plug-in (``hil.emulators``), started with ``start_emulator``."""
     start_emulator: bool = False
+    start_timeout_ms: Annotated[float, Range(100, 3600000)] = 20000.0
+    """How long a helper (emulator, hub) may take to say it is ready (a slow machine: more)."""
+    start_timeout_s = Seconds("start_timeout_ms")
 
 
 class CycleConfig(Table):

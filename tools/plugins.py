@@ -100,7 +100,7 @@ def s7_run(args: argparse.Namespace) -> int:
 
 def s7_start(profile: Profile, overrides: list[str]) -> Started:
     child = Child([*emulator_args("s7", profile, overrides), "--port", "0"], LISTENING,
-                  "S7 emulator")
+                  "S7 emulator", profile.core.station.start_timeout_s)
     return Started([child], [f"modbus.port={child.port()}"],
                    f"S7 emulator (pid {child.pid})")
 
@@ -127,16 +127,18 @@ def can_run(args: argparse.Namespace) -> int:
 def can_start(profile: Profile, overrides: list[str]) -> Started:
     """The hub (when the profile asks for one), then the nodes on it."""
     nodes = profile.section("can", CanNodesConfig)
+    wait_s = profile.core.station.start_timeout_s
     started = Started()
     extra = list(overrides)
     if nodes.interface == "socketcand" and nodes.start_hub:
-        hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub")
+        hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub", wait_s)
         started.children.append(hub)
         started.overrides.append(f"can.port={hub.port()}")
         extra += started.overrides
     try:
         started.children.append(Child(emulator_args("can", profile, extra),
-                                       r"emulating the gantry's CAN nodes", "CAN emulator"))
+                                       r"emulating the gantry's CAN nodes", "CAN emulator",
+                                       wait_s))
     except BaseException:
         started.stop()
         raise

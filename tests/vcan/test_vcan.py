@@ -20,13 +20,13 @@ HIL = [sys.executable, "-m", "hil.cli"]
 # The guest runs Python 15-70x slower than the host (the bridge's CAN I/O takes ~7 ms a cycle
 # there): a 20 ms cycle, wider limits, and the plant in slow motion (a quarter of the speed, so
 # that an on/off valve pulse of one cycle still moves the carriage by millimetres). The process,
-# the frames and the positioning law are the same.
+# the frames and the positioning law are the same; the CAN emulator may take minutes to start.
 GUEST = ["cycle.period_ms=20", "cycle.max_cycle_ms=1000", "cycle.max_consecutive_overruns=100",
          "cycle.io_fault_after_ms=1500", "plant.step_ms=2", "can.transducer_period_ms=20",
          "can.stale_ms=400", "can.feedback_stale_ms=600", "can.valve_timeout_ms=500",
          "plant.watchdog_ms=1000", "plant.x.speed_mm_s=160", "plant.y.speed_mm_s=140",
          "lfd.stop_time_ms=100", "lfd.settle_ms=300", "lfd.move_timeout_ms=10000",
-         "telemetry.enabled=false"]
+         "telemetry.enabled=false", "station.start_timeout_ms=300000"]
 
 
 @pytest.fixture
