@@ -17,6 +17,12 @@ program holds the valves safe; see ``hil.lfd`` for when a fault stops the proces
 - error frames (bus-off latches until frames flow again) and a bus that fails or disappears
   (reopened with capped exponential backoff).
 
+The bus is opened on a thread of its own (``BusOpener``), never on the cycle's: python-can's
+socketcand client retries a refused connect for 10 s and waits for the server's greeting without
+a timeout, and the cycle must keep its schedule (and answer SIGTERM) meanwhile. On socketcand
+a send that cannot leave within ``SEND_TIMEOUT_S`` is a lost bus, not a stalled cycle. The
+WORKPIECE frame is the test bench's (emulator only): a station without it is not faulted.
+
 The process image keeps its canonical analog format: a transducer position becomes the S7 word
 (27648 = the axis length), a wire break 32767 and a sensor fault an invalid word, so the program
 treats both fieldbuses alike.
@@ -26,6 +32,9 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import socket
+import struct
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -50,6 +59,8 @@ INVALID_WORD = 32512
 CAN_ERR_BUSOFF = 0x40
 CAN_ERR_CRTL = 0x04
 TRANSDUCERS = {"X_TRANSDUCER": "x", "Y_TRANSDUCER": "y"}
+TEST_BENCH = ("WORKPIECE",)
+"""Frames only an emulated station sends: checked when they come, never missed."""
 NODE_NAMES = {"X_TRANSDUCER": "x transducer", "Y_TRANSDUCER": "y transducer",
               "STATION_INPUTS": "IO node", "WORKPIECE": "workpiece sensor",
               "VALVE_FEEDBACK": "valve terminal"}
@@ -77,6 +88,55 @@ def open_bus(config: CanConfig, filters: list[dict[str, Any]] | None = None) -> 
                    **kwargs)
 
 
+SEND_TIMEOUT_S = 0.005
+OPEN_WAIT_S = 5.0
+"""How long activation waits for the first bus (the cycles then go on without it)."""
+
+
+class BusOpener(threading.Thread):
+    """Opens a bus off the cycle thread; ``bus`` or ``error`` once it is done."""
+
+    def __init__(self, config: CanConfig) -> None:
+        super().__init__(name="can bus opener", daemon=True)
+        self.config = config
+        self.bus: can.BusABC | None = None
+        self.error: Exception | None = None
+        self.abandoned = False
+        self.start()
+
+    def run(self) -> None:
+        try:
+            if self.config.interface == "socketcand":
+                probe_socketcand(self.config.host, self.config.port)
+            bus = open_bus(self.config, bus_filters())
+        except Exception as exc:  # python-can raises more than CanError for a bad bus
+            self.error = exc
+            return
+        if self.abandoned:  # the device shut down meanwhile
+            with contextlib.suppress(Exception):
+                bus.shutdown()
+            return
+        self.bus = bus
+
+
+def probe_socketcand(host: str, port: int, timeout_s: float = 1.0) -> None:
+    """A socketcand server that is there and greets, asked with a timeout before python-can's
+    client (which retries a refused connect for 10 s and waits for the greeting for ever)."""
+    with socket.create_connection((host, port), timeout=timeout_s) as probe:
+        greeting = probe.recv(16)
+    if not greeting.startswith(b"< hi >"):
+        raise can.CanError(f"{host}:{port} is no socketcand server (it said {greeting!r})")
+
+
+def bound_sends(bus: can.BusABC) -> None:
+    """A socketcand bus's socket: a send waits at most ``SEND_TIMEOUT_S`` (python-can's
+    client ignores the send timeout it is given)."""
+    sock = getattr(bus, "_SocketCanDaemonBus__socket", None)
+    if isinstance(sock, socket.socket):
+        usec = int(SEND_TIMEOUT_S * 1e6)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, struct.pack("ll", 0, usec))
+
+
 def describe_error_frame(msg: can.Message) -> str:
     """Name an error frame by the classes in its id (linux/can/error.h)."""
     classes = {0x01: "TX timeout", 0x02: "lost arbitration", 0x04: "controller problem",
@@ -93,6 +153,7 @@ class CanDevice(Device):
         self.dbc = dbc
         self.lengths = lengths
         self.bus: can.BusABC | None = None
+        self.opener: BusOpener | None = None
         self.fault: str | None = None
         self.frames = 0
         self.lost_frames = 0
@@ -117,9 +178,9 @@ class CanDevice(Device):
         except KeyError as exc:
             raise DeviceConfigurationError(f"{self.dbc}: no message {exc}") from None
         self.status = self._status_values()
-        self.limits = {m.name: (self.config.feedback_stale_s
-                                if m.name in ("VALVE_FEEDBACK", "WORKPIECE")
-                                else self.config.stale_s) for m in self.rx.values()}
+        self.limits = {m.name: (self.config.feedback_stale_s if m.name == "VALVE_FEEDBACK"
+                                else self.config.stale_s)
+                       for m in self.rx.values() if m.name not in TEST_BENCH}
         self.counters: dict[str, int] = {}
         self.by_name = {m.name: m for m in self.rx.values()}
         self._decoded: dict[str, bytearray] = {}
@@ -144,18 +205,37 @@ class CanDevice(Device):
         return values
 
     def _on_activate(self) -> None:
-        self._open(time.monotonic())
+        self.opener = BusOpener(self.config)
+        self.opener.join(OPEN_WAIT_S)
+        self._adopt(time.monotonic())
 
-    def _open(self, now: float) -> bool:
-        try:
-            self.bus = open_bus(self.config, bus_filters())
-        except (can.CanError, OSError, ValueError) as exc:
-            self._lost(f"cannot open the {self.config.interface} bus "
-                       f"{self.config.channel}: {exc}", now)
+    def _adopt(self, now: float) -> bool:
+        """Take the bus the opener made, if it is done; True when there is a bus."""
+        opener = self.opener
+        if opener is None or opener.is_alive():
             return False
+        self.opener = None
+        if opener.bus is None:
+            self._lost(f"cannot open the {self.config.interface} bus {self.config.channel}: "
+                       f"{opener.error}", now)
+            return False
+        self.bus = opener.bus
+        bound_sends(self.bus)
         self.reopens += 1
         self.seen = dict.fromkeys(self.limits, now)  # each node gets its limit from now
         return True
+
+    def _reopen(self, now: float) -> str | None:
+        """None when there is a bus; else why not (an opener started when the backoff
+        allows)."""
+        if self.bus is not None or self._adopt(now):
+            return None
+        if self.opener is None and self.backoff.due(now):
+            self.opener = BusOpener(self.config)
+            return f"{self.fault} (reopening)"
+        if self.opener is not None:
+            return f"{self.fault} (reopening)"
+        return f"{self.fault} (reopen in {self.backoff.wait_s(now) * 1000:.0f} ms)"
 
     def _lost(self, message: str, now: float) -> None:
         if self.bus is not None:
@@ -182,6 +262,11 @@ class CanDevice(Device):
             raise DeviceOperationError(f"safe state not sent: {exc}") from None
 
     def _on_shutdown(self) -> None:
+        if self.opener is not None:
+            self.opener.abandoned = True
+            if self.opener.bus is not None:
+                self.opener.bus.shutdown()
+            self.opener = None
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None
@@ -190,9 +275,9 @@ class CanDevice(Device):
 
     def _read(self) -> InputImage:
         now = time.monotonic()
-        if self.bus is None and (not self.backoff.due(now) or not self._open(now)):
-            return self._image([f"{self.fault} (reopen in "
-                                f"{self.backoff.wait_s(now) * 1000:.0f} ms)"])
+        waiting = self._reopen(now)
+        if waiting is not None:
+            return self._image([waiting])
         problems: list[str] = []
         assert self.bus is not None
         try:
@@ -268,7 +353,8 @@ class CanDevice(Device):
                 self.malformed += 1
                 self._decoded.pop(name, None)
                 return (f"frame 0x{m.frame_id:03X} {m.name}: {signal.name} {v:g} outside "
-                        f"[{low:g}, {high:g}]")
+                        f"[{'-inf' if low is None else f'{low:g}'}, "
+                        f"{'inf' if high is None else f'{high:g}'}]")
         self.values[name] = values
         self._decoded[name] = data
         self._changed = True
@@ -296,12 +382,13 @@ class CanDevice(Device):
                                                     else S7_OVERFLOW)
         inputs = v.get("STATION_INPUTS", {})
         bits = {name: bool(inputs.get(name, 0)) for name in INPUT_BITS}
-        w = v.get("WORKPIECE", {})
         fb = v.get("VALVE_FEEDBACK", {})
-        data = {"workpiece_x": to_word(round(w.get("workpiece_x", 0.0) * 10)),
-                "workpiece_y": to_word(round(w.get("workpiece_y", 0.0) * 10)),
-                "workpiece_held": int(w.get("workpiece_held", 0)),
-                "valve_timed_out": int(fb.get("timed_out", 0))}
+        data = {"valve_timed_out": int(fb.get("timed_out", 0))}
+        w = v.get("WORKPIECE")
+        if w is not None:  # the test bench's measurement, where there is one
+            data.update(workpiece_x=to_word(round(w["workpiece_x"] * 10)),
+                        workpiece_y=to_word(round(w["workpiece_y"] * 10)),
+                        workpiece_held=int(w["workpiece_held"]))
         fault = "; ".join(problems[:3]) + (f" (+{len(problems) - 3} more)"
                                            if len(problems) > 3 else "")
         self._last_image = InputImage(bits, words, data, ok=not problems, fault=fault or None)
@@ -319,9 +406,13 @@ class CanDevice(Device):
                        time.monotonic())
 
     def _send_outputs(self, bits: dict[str, bool], data: dict[str, int]) -> None:
+        """The valve command and the heartbeat. A magnet the outputs do not name keeps what
+        the valve terminal reports it drives (off if it has reported nothing)."""
         assert self.bus is not None
         self._tx_counter = (self._tx_counter + 1) % 16
         command = {name: int(bool(bits.get(name, False))) for name in OUTPUT_BITS}
+        if MAGNET not in bits:
+            command[MAGNET] = int(self.values.get("VALVE_FEEDBACK", {}).get(MAGNET, 0))
         command["counter"] = self._tx_counter
         self.bus.send(can.Message(arbitration_id=self.command.frame_id, is_extended_id=False,
                                   data=self.command.encode(command)), timeout=0.002)

@@ -260,20 +260,21 @@ class ModbusTcpClient:
             frame = encode_request(tid, self.unit, pdu)
             if sock.send(frame) != len(frame):
                 raise ConnectionLost(f"{what}: the request did not fit the send buffer")
-            while True:
-                reply = self.replies.find(tid, self.unit, function, length)
-                if reply is not None:
-                    break
-                # a reply already waiting counts even if this process was descheduled past
-                # the deadline: check the socket before declaring a timeout
-                remaining = max(0.0, deadline - time.monotonic())
-                readable, _, _ = select.select([sock], [], [], remaining)
+            late = False
+            while (reply := self.replies.find(tid, self.unit, function, length)) is None:
+                # past the deadline the socket gets one last look (a reply already waiting
+                # counts even if this process was descheduled): then it is a timeout, also
+                # while bytes that are no reply keep coming
+                if late:
+                    got = self.replies.last_problem
+                    raise DeviceTimeoutError(
+                        f"{what}: no reply within {self.timeout_s * 1000:g} ms"
+                        + (f" (got {got})" if got else ""))
+                remaining = deadline - time.monotonic()
+                late = remaining <= 0
+                readable, _, _ = select.select([sock], [], [], max(0.0, remaining))
                 if not readable:
-                    if time.monotonic() >= deadline:
-                        got = self.replies.last_problem
-                        raise DeviceTimeoutError(
-                            f"{what}: no reply within {self.timeout_s * 1000:g} ms"
-                            + (f" (got {got})" if got else ""))
+                    late = True
                     continue
                 data = sock.recv(4096)
                 if not data:

@@ -213,11 +213,4 @@ class Telemetry:
             self._commands.undeclare()
         self._worker.close(timeout_s)
         self._confirm_delivery()
-        import os
-        import sys
-        if os.environ.get("HIL_DEBUG_TELEMETRY"):
-            print(f"DEBUG confirm {self.confirmed_s} published {self.published} dropped "
-                  f"{self.dropped} unrouted {self.unrouted} errors {self.put_errors} "
-                  f"worker {self._worker.done} failed {self._worker.failed} lost "
-                  f"{self.events_lost}", file=sys.stderr)
         self.session.close()

@@ -201,3 +201,60 @@ def test_valve_terminal_drops_without_commands():
     finally:
         emulator_bus.shutdown()
         bridge.shutdown()
+
+
+def test_a_station_without_the_test_benchs_workpiece_frame_is_not_faulted(setup):
+    _p, device, node, db = setup
+    for _ in range(3):
+        send(node, db, "X_TRANSDUCER", position=100.0)
+        send(node, db, "Y_TRANSDUCER", position=100.0)
+        send(node, db, "STATION_INPUTS", air_ok=1)
+        send(node, db, "VALVE_FEEDBACK")
+        image = device.read()
+        time.sleep(0.06)  # 180 ms in all: past the 100 ms a missing WORKPIECE frame once cost
+    assert image.ok, image.fault
+    assert "workpiece_x" not in image.data  # no measurement, none made up
+
+
+def test_a_magnet_the_outputs_do_not_name_keeps_what_the_terminal_drives(setup):
+    from hil.image import OutputImage
+
+    _p, device, node, db = setup
+    send(node, db, "VALVE_FEEDBACK", magnet=1)
+    device.read()
+    device.write(OutputImage({"x_extend": False, "x_retract": False, "y_extend": False,
+                              "y_retract": False, "z_down": False}, {"heartbeat": 1}))
+    got = [m for m in iter(lambda: node.recv(timeout=0.2), None) if m.arbitration_id == 0x201]
+    assert db.decode_message(0x201, got[-1].data)["magnet"] == 1
+
+
+@pytest.mark.parametrize("server", ["refused", "silent"])
+def test_opening_the_bus_never_blocks_a_cycle(server):
+    """A hub that is gone (python-can's client retries a refused connect for 10 s) or one that
+    accepts and never greets (its client waits forever): each read comes back at once."""
+    import socket as sockets
+
+    listener = sockets.create_server(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    if server == "refused":
+        listener.close()
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml", [f"can.port={port}"])
+    device = CanDevice(can_config(p), p.file(can_config(p).dbc), p.axes)
+    device.configure()
+    import hil_devices.can_bus as can_bus
+
+    waited, can_bus.OPEN_WAIT_S = can_bus.OPEN_WAIT_S, 0.05
+    try:
+        device.activate()
+        slowest = 0.0
+        for _ in range(20):
+            t0 = time.monotonic()
+            image = device.read()
+            slowest = max(slowest, time.monotonic() - t0)
+            time.sleep(0.01)
+        assert not image.ok and "reopen" in image.fault
+        assert slowest < 0.05, f"a read took {slowest * 1000:.0f} ms"
+    finally:
+        can_bus.OPEN_WAIT_S = waited
+        device.shutdown()
+        listener.close()

@@ -3,6 +3,7 @@ can be wrong on the stream (split, joined, late, another unit, a wrong length, g
 skipped, named and counted with the good reply behind it still decoded."""
 
 import socket
+import time
 
 import pytest
 from hil_devices.modbus_tcp import (
@@ -215,3 +216,25 @@ def test_any_bytes_never_raise_and_the_buffer_stays_bounded(data):
         f.buffer += data[k:k + 64]
         f.find(7, 1, 4, 8)
         assert len(f.buffer) <= 260 + 64
+
+
+def test_a_stream_of_bytes_that_are_no_reply_still_times_out(plc):
+    """A peer that never stops sending (garbage, other transactions) must not keep the
+    request waiting past its timeout."""
+    import threading
+
+    stop = threading.Event()
+
+    def flood(req):
+        chunk = b"\xff" * 64
+        return [chunk] * 2000 if not stop.is_set() else []
+
+    c = client_for(plc(flood), timeout=0.05)
+    t0 = time.monotonic()
+    with pytest.raises(DeviceTimeoutError, match=r"no reply within 50 ms \(got \d+ bytes that "
+                                                 r"are no Modbus/TCP frame"):
+        c.read_bits(2, 0, 8)
+    took = time.monotonic() - t0
+    stop.set()
+    c.close()
+    assert took < 1.0, f"the request waited {took:.2f} s"
