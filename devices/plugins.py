@@ -42,8 +42,9 @@ class ModbusConfig(ReconnectConfig):
         budget_ms = self.io_budget_s(profile.cycle.period_s) * 1000
         if self.io_budget_ms is not None and self.io_budget_ms > period_ms:
             yield "io_budget_ms", f"{self.io_budget_ms:g} is outside (0, {period_ms:g}]"
-        # a cycle waits at most for one timed-out read and one timed-out write: the first
-        # failing request ends the read, and the write gives up at its first too
+        # a failing request ends its read or write, so a cycle that meets a dead PLC waits
+        # for one timed-out read and one timed-out write (requests that are answered, however
+        # slowly, are not bounded by this: a slow PLC shows as overruns, counted)
         if 2 * self.timeout_ms > budget_ms:
             yield "timeout_ms", (f"{self.timeout_ms:g} ms: twice that (a failed read and a "
                                  f"failed write) does not fit in the I/O budget of "

@@ -139,21 +139,29 @@ class S7ModbusDevice(Device):
     # --- connection -------------------------------------------------------------------
 
     def _connect(self, now: float, first: bool = False) -> bool:
-        """Connect and check the map against the PLC; False (fault recorded) if it fails."""
+        """Connect and check the map against the PLC; False (fault recorded, the connection
+        closed: an unchecked one is never used) if it fails."""
         try:
             self.client.connect()
             self._probe()
         except MapMismatch as exc:
+            self.client.close()
             if first:
-                self.client.close()
                 raise DeviceConfigurationError(str(exc)) from None
-            self._fail(exc, now)
+            self._lost(exc, now)
             return False
         except DeviceOperationError as exc:
-            self._fail(exc, now)
+            self._lost(exc, now)
             return False
         self.timeouts_in_a_row = 0
         return True
+
+    def _lost(self, exc: DeviceOperationError, now: float) -> None:
+        self.failures += 1
+        self.fault = str(exc)
+        self.timeouts_in_a_row = 0
+        self.client.close()
+        self.backoff.failed(now)
 
     def _probe(self) -> None:
         """One read of every area the cycle uses (coils by FC 1), so a map that does not fit
@@ -165,7 +173,8 @@ class S7ModbusDevice(Device):
                 if exc.code in MAP_ERRORS:
                     raise MapMismatch(span, exc, f"{self.config.host}:{self.config.port}"
                                       ) from None
-                raise
+                # any other exception reply is an answer: the connection works, and the
+                # cycle's reads will name the fault
 
     def _read_span(self, span: Span, function: int) -> list[bool] | list[int]:
         if function in (1, 2):
@@ -185,13 +194,11 @@ class S7ModbusDevice(Device):
             self.timeouts_in_a_row += 1
             if self.timeouts_in_a_row < MAX_TIMEOUTS:
                 return  # keep the connection: the next request may be answered
-            self.fault = (f"{exc}; {self.timeouts_in_a_row} timeouts in a row: connection "
-                          f"closed")
+            exc = DeviceTimeoutError(f"{exc}; {self.timeouts_in_a_row} timeouts in a row: "
+                                     f"connection closed")
         elif isinstance(exc, ModbusExceptionResponse):
             return  # a proper reply: the connection is fine
-        self.timeouts_in_a_row = 0
-        self.client.close()
-        self.backoff.failed(now)
+        self._lost(exc, now)
 
     def _call(self, request: Callable[..., T], *args: Any) -> T:
         """Run one request, asking again while the PLC answers busy and the budget of this
@@ -216,7 +223,11 @@ class S7ModbusDevice(Device):
 
     def _read(self) -> InputImage:
         now = self._start_budget()
-        if not self.client.connected and (not self.backoff.due(now) or not self._connect(now)):
+        if not self.client.connected:
+            # a cycle that connects only connects and checks the map: the reads come next
+            # cycle, so a reconnect costs no more of a cycle than a read does
+            if self.backoff.due(now) and self._connect(now):
+                self.fault = f"connected to {self.config.host}:{self.config.port} again"
             return self._faulted()
         try:
             bits = self._read_bits(self.di)
@@ -257,7 +268,8 @@ class S7ModbusDevice(Device):
         data = [0] * self.hr_out.count
         for name, offset in self.hr_out.names.items():
             data[offset] = outputs.data.get(name, 0) & 0xFFFF
-        # heartbeat first: it clears a tripped PLC watchdog before the valves are set
+        # heartbeat first: a tripped PLC watchdog is cleared before the valves are commanded
+        # (a trip clears the old commands: the coils written next are the ones that count)
         self._call(self.client.write_registers, self.hr_out.start, data)
         for start, names in self.coils.runs(set(outputs.bits) & set(self.coils.names)):
             self._call(self.client.write_coils, start, [bool(outputs.bits[n]) for n in names])

@@ -6,8 +6,9 @@ its output on a thread (a helper that prints must never block on a full pipe; th
 kept for ``wait_for`` and error messages), and waits a bounded time for the line that says it
 is ready. A child started this way dies with its parent even when the parent is killed with
 SIGKILL: ``HIL_PARENT_PID`` in its environment makes ``hil.cli`` ask the kernel for a
-parent-death signal (``die_with_parent``). The one launcher of the project: ``hil run``, the
-benchmarks and the integration tests all start their processes with it.
+parent-death signal (``die_with_parent``). The kernel sends it when the *thread* that started
+the child ends, so start children from the main thread. The one launcher of the project:
+``hil run``, the benchmarks and the integration tests all start their processes with it.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
@@ -48,12 +50,18 @@ def die_with_parent() -> None:
         sys.exit(143)
 
 
+class StartCancelled(Exception):
+    """The wait for a helper's ready line was given up (a stop signal came meanwhile)."""
+
+
 class Child:
     def __init__(self, args: list[str], ready: str | None, what: str,
                  timeout_s: float = START_TIMEOUT_S, env: dict[str, str] | None = None,
-                 log: Path | None = None) -> None:
+                 log: Path | None = None, cancelled: Callable[[], bool] | None = None) -> None:
         """Start ``hil ARGS``; with ``ready``, wait for a line matching it (a user's error
-        naming what the child said if none comes within ``timeout_s``)."""
+        naming what the child said if none comes within ``timeout_s``; ``StartCancelled``,
+        the child stopped, as soon as ``cancelled()`` says so)."""
+        self.cancelled = cancelled
         self.what = what
         self.process = subprocess.Popen(
             [sys.executable, "-m", "hil.cli", *args], stdout=subprocess.PIPE,
@@ -72,6 +80,9 @@ class Child:
             except TimeoutError as exc:
                 self.stop()
                 raise UserError(f"the {what} did not start ({exc})") from None
+            except StartCancelled:
+                self.stop()
+                raise
 
     @property
     def pid(self) -> int:
@@ -104,6 +115,8 @@ class Child:
                 return m
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
+            if self.cancelled is not None and self.cancelled():
+                raise StartCancelled(self.what)
             try:
                 item = self._new.get(timeout=min(left, 0.1))
             except queue.Empty:

@@ -1,5 +1,6 @@
-"""The ``hil`` command. Each subcommand is a registered plug-in (``hil.commands`` entry points:
-a module with ``add_arguments(parser)`` and ``run(args) -> int``), imported when it is used."""
+"""The ``hil`` command. Each subcommand is a registered plug-in (``hil.subcommands`` entry
+points: a module with ``add_arguments(parser)`` and ``run(args) -> int``), imported when it is
+used."""
 
 from __future__ import annotations
 
@@ -37,7 +38,14 @@ def build_parser(argv: Sequence[str]) -> tuple[argparse.ArgumentParser, dict[str
         if wanted is not None and name != wanted:
             sub.add_parser(name)
             continue
-        module = entry.load()
+        try:
+            module = entry.load()
+        except Exception as exc:  # a broken plug-in of a third party: named, not a traceback
+            if wanted == name:
+                raise UserError(f"the {name} command ({entry.value}) cannot be loaded: "
+                                f"{type(exc).__name__}: {exc}") from None
+            sub.add_parser(name, help=f"(cannot be loaded: {type(exc).__name__})")
+            continue
         loaded[name] = module
         p = sub.add_parser(name, help=summary(module), description=summary(module))
         module.add_arguments(p)
@@ -47,7 +55,11 @@ def build_parser(argv: Sequence[str]) -> tuple[argparse.ArgumentParser, dict[str
 def main(argv: Sequence[str] | None = None) -> int:
     die_with_parent()
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser, loaded = build_parser(argv)
+    try:
+        parser, loaded = build_parser(argv)
+    except UserError as exc:
+        print(f"hil: error: {exc}", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     try:
         result: int = loaded[args.command].run(args)

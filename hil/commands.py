@@ -121,7 +121,6 @@ def _target(text: str, arg: str, lengths: Mapping[str, float]) -> Target:
 @dataclass(frozen=True)
 class Rejected:
     why: str
-    sender: str | None = None
 
 
 @dataclass
@@ -154,11 +153,18 @@ class Inbox:
         self._dropped = 0
         self.received = 0
 
-    def offer(self, payload: bytes, sender: str | None = None) -> None:
+    def offer(self, payload: bytes) -> None:
         try:
             item: Command | Rejected = parse(payload, self.lengths)
         except CommandError as exc:
-            item = Rejected(str(exc), sender)
+            item = Rejected(str(exc))
+        self._take_in(item)
+
+    def refuse(self, why: str) -> None:
+        """A payload refused before it was read (too long to copy)."""
+        self._take_in(Rejected(why))
+
+    def _take_in(self, item: Command | Rejected) -> None:
         with self._lock:
             self.received += 1
             if isinstance(item, Stop):

@@ -14,6 +14,8 @@ from __future__ import annotations
 import enum
 from collections.abc import Mapping
 
+from hil.image import OutputImage
+
 AXES = ("x", "y")
 
 
@@ -68,5 +70,9 @@ def made_safe(bits: Mapping[str, bool] | None) -> dict[str, bool]:
     return safe_bits(None if bits is None or MAGNET not in bits else bits[MAGNET])
 
 
-def is_safe(bits: Mapping[str, bool]) -> bool:
-    return not any(bits.get(name, False) for name in FORCED_OFF)
+def safe_image(outputs: OutputImage | None) -> OutputImage:
+    """The safe state from the last outputs: their data words, the magnet as it was (left out
+    when there were none)."""
+    if outputs is None:
+        return OutputImage(safe_bits(None), {})
+    return OutputImage(made_safe(outputs.bits), dict(outputs.data))

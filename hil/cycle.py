@@ -105,11 +105,18 @@ class Samples:
     def count(self) -> int:
         return self._n
 
-    def values(self) -> npt.NDArray[np.float64]:
-        return self._data[: min(self._n, len(self._data))]
+    def values(self, last: int | None = None) -> npt.NDArray[np.float64]:
+        """The values kept (``last``: only the newest that many, in no particular order)."""
+        kept = min(self._n, len(self._data))
+        if last is None or last >= kept:
+            return self._data[:kept]
+        end = self._n % len(self._data)
+        if end >= last:
+            return self._data[end - last:end]
+        return np.concatenate((self._data[end - last:], self._data[:end]))
 
-    def percentile(self, q: float) -> float:
-        v = self.values()
+    def percentile(self, q: float, last: int | None = None) -> float:
+        v = self.values(last)
         return float(np.percentile(v, q)) if v.size else 0.0
 
 
@@ -155,20 +162,22 @@ class CycleStats:
         self.work = Samples()
         self.cycles = 0
 
-    def report(self, schedule: Schedule) -> dict[str, float]:
+    def report(self, schedule: Schedule, last: int | None = None) -> dict[str, float]:
+        """The figures; percentiles over the newest ``last`` cycles (all kept: None). The
+        maxima are of the whole run."""
         us = 1e6
         return {
             "cycles": self.cycles,
             "slots": schedule.slot,
             "skipped_slots": schedule.skipped,
             "overruns": schedule.overruns,
-            "lateness_p50_us": self.lateness.percentile(50) * us,
-            "lateness_p99_us": self.lateness.percentile(99) * us,
+            "lateness_p50_us": self.lateness.percentile(50, last) * us,
+            "lateness_p99_us": self.lateness.percentile(99, last) * us,
             "lateness_max_us": self.lateness.max * us,
-            "io_p50_us": self.io.percentile(50) * us,
-            "io_p99_us": self.io.percentile(99) * us,
+            "io_p50_us": self.io.percentile(50, last) * us,
+            "io_p99_us": self.io.percentile(99, last) * us,
             "io_max_us": self.io.max * us,
-            "cycle_p50_us": self.work.percentile(50) * us,
+            "cycle_p50_us": self.work.percentile(50, last) * us,
             "cycle_max_us": self.work.max * us,
         }
 

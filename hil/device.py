@@ -18,7 +18,7 @@ from __future__ import annotations
 import abc
 import enum
 
-from hil.contract import made_safe
+from hil.contract import safe_image
 from hil.image import InputImage, OutputImage
 
 
@@ -73,18 +73,16 @@ class Device(abc.ABC):
         """Write the safe outputs (best effort, the failure kept in ``safe_write_error``) and
         leave ACTIVE."""
         self._require(State.ACTIVE, "deactivate")
+        self.safe_write_error = None
         try:
-            self.safe_write_error = None
-            last = self.last_outputs
-            safe = OutputImage(made_safe(None if last is None else last.bits),
-                               {} if last is None else dict(last.data))
-            try:
-                self._write_safe(safe)
-            except (DeviceError, OSError) as exc:
-                self.safe_write_error = f"{type(exc).__name__}: {exc}"
-            self._on_deactivate()
+            self._write_safe(safe_image(self.last_outputs))
+        except Exception as exc:  # any driver's: kept and reported, the rest still runs
+            self.safe_write_error = f"{type(exc).__name__}: {exc}"
         finally:
-            self.state = State.INACTIVE
+            try:
+                self._on_deactivate()
+            finally:
+                self.state = State.INACTIVE
 
     def shutdown(self) -> None:
         """Release everything; safe to call in any state, and twice."""

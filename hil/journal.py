@@ -102,11 +102,14 @@ class Journal:
         return self._writer.dropped
 
     def close(self, summary: dict[str, Any] | None = None) -> None:
-        """Write what is queued and the end line; safe to call twice."""
+        """Write what is queued and the end line; safe to call twice. A writer that does not
+        finish in time (a stalled disk) gets no end line after it: the journal reads as cut
+        rather than as interleaved lines."""
         if self._file.closed:
             return
-        self._writer.close()
-        self._write({"end": summary or {}, "records": self.seq})
+        if self._writer.close():
+            self._write({"end": summary or {}, "records": self.seq,
+                         "lost": self.lost + self.dropped, "error": self.error})
         self._file.close()
 
 

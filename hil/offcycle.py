@@ -83,3 +83,28 @@ class OffCycleWorker(Generic[T]):
         self._wake.set()
         self._thread.join(timeout_s)
         return not self._thread.is_alive()
+
+
+class Printer:
+    """Progress lines to stdout from a thread of their own: a slow reader of the pipe never
+    stalls the cycle, and a closed one (``hil run | head``) makes it quiet instead of a fault."""
+
+    def __init__(self, quiet: bool = False) -> None:
+        self.quiet = quiet
+        self._worker: OffCycleWorker[str] = OffCycleWorker("progress", self._print, 65536,
+                                                          on_error=self._failed)
+
+    def __call__(self, text: str) -> None:
+        if not self.quiet:
+            self._worker.submit(text, important=True)
+
+    def _print(self, text: str) -> None:
+        if not self.quiet:
+            print(text, flush=True)
+
+    def _failed(self, text: str, exc: Exception) -> None:
+        if isinstance(exc, OSError):  # the pipe is gone: nobody is reading any more
+            self.quiet = True
+
+    def close(self) -> None:
+        self._worker.close()

@@ -5,8 +5,8 @@ Four entry-point groups (``[project.entry-points]`` of any installed distributio
 - ``hil.devices``: a ``DevicePlugin``; the profile's ``station.device`` names one;
 - ``hil.emulators``: an ``EmulatorPlugin``; ``station.emulator`` names one, ``hil emulate NAME``
   runs it;
-- ``hil.commands``: a module with ``add_arguments(parser)`` and ``run(args) -> int``, a ``hil``
-  subcommand of that name;
+- ``hil.subcommands``: a module with ``add_arguments(parser)`` and ``run(args) -> int``, a
+  ``hil`` subcommand of that name;
 - ``hil.reports``: ``draw(out, program, summary) -> list[Path]``, called after a run.
 
 The core imports none of them by name; a third party adds an OPC UA driver, say, by declaring
@@ -17,12 +17,11 @@ Entry points are the registry: nothing is kept in module-level state here.
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any
 
 from hil.errors import UserError
 
@@ -32,14 +31,9 @@ if TYPE_CHECKING:
     from hil.children import Child
     from hil.cycle import Clock
     from hil.device import Device
-    from hil.profile import Profile
 
-DEVICES, EMULATORS, COMMANDS, REPORTS = "hil.devices", "hil.emulators", "hil.commands", \
+DEVICES, EMULATORS, COMMANDS, REPORTS = "hil.devices", "hil.emulators", "hil.subcommands", \
     "hil.reports"
-
-
-class DeviceFactory(Protocol):
-    def __call__(self, profile: Profile) -> Device: ...
 
 
 @dataclass(frozen=True)
@@ -95,32 +89,39 @@ class EmulatorPlugin:
     run: Any
     """``run(args) -> int`` for ``hil emulate NAME``."""
     start: Any
-    """``start(profile, overrides: list[str]) -> Started`` for ``hil run``."""
+    """``start(profile, overrides: list[str], cancelled: () -> bool) -> Started`` for
+    ``hil run`` (``cancelled``: give up waiting for a helper, a stop signal came)."""
 
 
 def _group(group: str) -> dict[str, Any]:
     return {ep.name: ep for ep in entry_points(group=group)}
 
 
-def names(group: str) -> list[str]:
-    return sorted(_group(group))
+class PluginError(UserError):
+    """A plug-in that is not there or does not load; ``key`` is the profile key that named it
+    and ``problem`` what is wrong."""
+
+    def __init__(self, key: str, problem: str) -> None:
+        self.key, self.problem = key, problem
+        super().__init__(f"{key} {problem}")
 
 
-def load(group: str, name: str, what: str) -> Any:
+def load(group: str, name: str, key: str) -> Any:
     """The plug-in ``name`` of ``group``; a user's error naming the choices if there is none."""
     found = _group(group)
     if name not in found:
-        raise UserError(f"{what} {name!r} is not a registered one ({', '.join(sorted(found))})")
+        raise PluginError(key, f"{name!r} is not a registered one "
+                               f"({', '.join(sorted(found))})")
     try:
         return found[name].load()
     except Exception as exc:  # a broken third-party plug-in: name it
-        raise UserError(f"{what} {name!r} ({found[name].value}) cannot be loaded: "
-                        f"{type(exc).__name__}: {exc}") from None
+        raise PluginError(key, f"{name!r} ({found[name].value}) cannot be loaded: "
+                               f"{type(exc).__name__}: {exc}") from None
 
 
 def all_of(group: str) -> list[Any]:
-    """Every plug-in of ``group`` that loads (a broken one is left out here; ``load`` names
-    it when it is asked for)."""
+    """Every plug-in of ``group`` that loads (a broken one is left out here and named by
+    ``broken``; ``load`` names it when it is asked for)."""
     result = []
     for ep in _group(group).values():
         try:
@@ -128,6 +129,18 @@ def all_of(group: str) -> list[Any]:
         except Exception:
             continue
     return result
+
+
+def broken() -> list[str]:
+    """The device and emulator plug-ins that do not load, with why."""
+    problems = []
+    for group in (DEVICES, EMULATORS):
+        for ep in _group(group).values():
+            try:
+                ep.load()
+            except Exception as exc:
+                problems.append(f"{ep.name} ({ep.value}: {type(exc).__name__}: {exc})")
+    return problems
 
 
 def device(name: str) -> DevicePlugin:
@@ -152,12 +165,6 @@ def sections() -> dict[str, list[type[BaseModel]]]:
             if model not in declared.setdefault(table, []):
                 declared[table].append(model)
     return declared
-
-
-class Command(Protocol):
-    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
-
-    def run(self, args: argparse.Namespace) -> int: ...
 
 
 def commands() -> dict[str, Any]:

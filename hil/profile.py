@@ -18,6 +18,7 @@ and served by the ``profile`` queryable).
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import tomllib
@@ -203,6 +204,8 @@ class LfdConfig(Table):
     settle_ms: Annotated[float, Range(0)] = 150.0
     move_timeout_ms: Annotated[float, Range(1)] = 4000.0
     home_tolerance_mm: Annotated[float, Range(0, low_open=True)] = 3.0
+    home_timeout_ms: Annotated[float, Range(1)] = 10000.0
+    """HOME must end within this (a FAULT otherwise)."""
     z_time_ms: Annotated[float, Range(0)] = 300.0
 
     @property
@@ -229,6 +232,7 @@ class LfdConfig(Table):
     z_time_s = Seconds("z_time_ms")
     min_pulse_s = Seconds("min_pulse_ms")
     max_pulse_s = Seconds("max_pulse_ms")
+    home_timeout_s = Seconds("home_timeout_ms")
 
 
 ENDPOINT_PROTOCOLS = ("tcp/", "udp/", "unixsock-stream/", "quic/", "tls/")
@@ -364,6 +368,21 @@ def apply_overrides(doc: dict[str, Any], overrides: Sequence[str]) -> None:
         node[keys[-1]] = value
 
 
+def find(name: Path | str) -> Path:
+    """A profile by path, or by the name of a shipped one (``gantry-can-emulated.toml``)."""
+    path = Path(name)
+    if not path.exists() and path.parent == Path(".") and (PROFILE_DIR / path).exists():
+        return PROFILE_DIR / path
+    return path
+
+
+def with_overrides(profile: Profile, overrides: Sequence[str]) -> Profile:
+    """The same document with more overrides (not read from the file again)."""
+    doc = copy.deepcopy(profile.document)
+    apply_overrides(doc, overrides)
+    return from_document(profile.path, doc)
+
+
 def load(path: Path | str = DEFAULT_PROFILE, overrides: Sequence[str] = ()) -> Profile:
     path = Path(path)
     try:
@@ -381,11 +400,18 @@ def load(path: Path | str = DEFAULT_PROFILE, overrides: Sequence[str] = ()) -> P
     return from_document(path, doc)
 
 
-def from_document(path: Path, doc: dict[str, Any]) -> Profile:
+def from_document(path: Path, doc: dict[str, Any], core_only: bool = False) -> Profile:
+    """``core_only``: the core's tables alone (what replaying the program needs), whatever
+    plug-ins this machine has."""
     try:
         core = CoreTables.model_validate({k: v for k, v in doc.items() if k in CORE})
     except ValidationError as exc:
         raise _error(path, exc, ()) from None
+    if core_only:
+        profile = Profile(path=path, core=core, document=doc, tables={})
+        for name in CORE:
+            _raise_problems(path, name, getattr(core, name), profile)
+        return profile
     declared = plugins.sections()
     in_use = _in_use(path, core)
     tables: dict[tuple[str, type[BaseModel]], BaseModel] = {}
@@ -393,7 +419,9 @@ def from_document(path: Path, doc: dict[str, Any]) -> Profile:
         if table in CORE:
             continue
         if table not in declared:
-            raise ProfileError(f"{path}: key {table}: unknown key")
+            trouble = plugins.broken()
+            raise ProfileError(f"{path}: key {table}: unknown key" + (
+                f" (plug-ins that do not load: {'; '.join(trouble)})" if trouble else ""))
         if not isinstance(value, dict):
             raise ProfileError(f"{path}: key {table}: expected a table, got {value!r}")
         _unknown_keys(path, table, value, declared[table])
@@ -418,9 +446,8 @@ def _in_use(path: Path, core: CoreTables) -> dict[str, list[type[BaseModel]]]:
         used: list[Any] = [plugins.device(station.device)]
         if station.start_emulator:
             used.append(plugins.emulator(station.emulator))
-    except UserError as exc:
-        raise ProfileError(f"{path}: key {str(exc).split(' ', 1)[0]}: "
-                           f"{str(exc).split(' ', 1)[1]}") from None
+    except plugins.PluginError as exc:
+        raise ProfileError(f"{path}: key {exc.key}: {exc.problem}") from None
     result: dict[str, list[type[BaseModel]]] = {}
     for plugin in used:
         for table, model in plugin.sections.items():

@@ -43,9 +43,12 @@ def _normal(value: object) -> object:
 def run(args: argparse.Namespace) -> int:
     path: Path = args.journal
     header, records, ending = read(path)
+    document, where = header.get("profile"), header.get("profile_path")
+    if not isinstance(document, dict) or not isinstance(where, str):
+        raise UserError(f"{path}: line 1: the header holds no profile document and path")
     try:
-        profile = profile_mod.from_document(Path(header["profile_path"]), header["profile"])
-    except (UserError, KeyError) as exc:
+        profile = profile_mod.from_document(Path(where), document, core_only=True)
+    except UserError as exc:
         raise UserError(f"{path}: the profile in the header: {exc}") from None
     program = Program(profile)
     cycles = 0
@@ -73,8 +76,11 @@ def run(args: argparse.Namespace) -> int:
               f"{upto}; the journal ends {where} (the run was cut: a crash or a kill), so "
               f"the replay stopped there")
         return 0
+    assert ending.end is not None
+    crashed = ending.end.get("end", {}).get("crashed")
     print(f"replayed {cycles} cycles of {path}: outputs and program state identical, "
-          f"final phase {program.phase.name}")
+          f"final phase {program.phase.name}"
+          + (f"; the run then stopped: {crashed}" if crashed else ""))
     return 0
 
 
@@ -89,7 +95,11 @@ def _step(path: Path, program: Program, lengths: dict[str, float],
     except (KeyError, TypeError, ValueError, CommandError) as exc:
         raise JournalDamaged(path, None, None, f"seq {record.get('seq')} cannot be replayed: "
                              f"{type(exc).__name__}: {exc}") from None
-    outputs = program.step(inputs, slot, commands)
+    try:
+        outputs = program.step(inputs, slot, commands)
+    except Exception as exc:  # the program of now cannot take what the recorded one did
+        return (f"replay differs at seq {record['seq']} (slot {slot}): the program raised "
+                f"{type(exc).__name__}: {exc}")
     for what, mine, theirs in (("outputs", outputs.to_json(), record["out"]),
                                ("state", program.snapshot(), record["state"])):
         if _normal(mine) != theirs:

@@ -14,11 +14,13 @@ import json
 import math
 import signal
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from hil import fault_injection, plugins
 from hil import profile as profile_mod
+from hil.children import StartCancelled
 from hil.commands import Inbox
 from hil.contract import SAFE_STATE
 from hil.cycle import RealClock
@@ -26,9 +28,11 @@ from hil.device import DeviceConfigurationError
 from hil.errors import UserError
 from hil.journal import Journal
 from hil.lfd import Phase, Program
+from hil.offcycle import Printer
 from hil.plugins import Opened, Started
 from hil.profile import Profile
 from hil.runtime import Runtime
+from hil.telemetry import Telemetry
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -45,10 +49,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="in-process plant in virtual time, as fast as the CPU allows")
     parser.add_argument("--out", type=Path, default=Path("out/run"),
                         help="folder for the journal, summary and plots (out/run)")
-    parser.add_argument("--timeout", type=float, default=300.0,
+    parser.add_argument("--timeout", type=seconds, default=300.0,
                         help="end the run after this many seconds of run time (300)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def seconds(text: str) -> float:
+    """A finite number of seconds above 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds above 0")
+    return value
 
 
 def overrides(args: argparse.Namespace) -> list[str]:
@@ -66,19 +81,19 @@ def overrides(args: argparse.Namespace) -> list[str]:
     return result
 
 
-def open_station(profile: Profile, args: argparse.Namespace, extra: list[str],
-                 started: Started) -> tuple[Profile, Opened]:
+def open_station(profile: Profile, extra: list[str], started: Started,
+                 cancelled: Callable[[], bool]) -> tuple[Profile, Opened]:
     """The emulator (if the profile starts one), then the device on it; the profile with what
     the emulator reported (ports the OS chose) filled in."""
     device = plugins.device(profile.device)
     if profile.start_emulator and not device.emulated:
         emulator = plugins.emulator(profile.emulator)
-        result = emulator.start(profile, extra)
+        result = emulator.start(profile, extra, cancelled)
         started.children += result.children
         started.label = result.label
         if result.overrides:
             extra += result.overrides
-            profile = profile_mod.load(args.profile, extra)
+            profile = profile_mod.with_overrides(profile, result.overrides)
     return profile, device.open(profile)
 
 
@@ -139,18 +154,22 @@ def run(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, stopper: Stopper) -> int:
     extra = overrides(args)
     injection = fault_injection.from_environment()
-    profile = profile_mod.load(args.profile, extra)
-    say = (lambda text: None) if args.quiet else (lambda text: print(text, flush=True))
+    profile = profile_mod.load(profile_mod.find(args.profile), extra)
     out: Path = args.out
     prepare_out(out)
+    say = Printer(quiet=args.quiet)
     started = Started()
-    telemetry = None
+    telemetry: Telemetry | None = None
     device = None
+    journal = None
     try:
-        profile, opened = open_station(profile, args, extra, started)
+        try:
+            profile, opened = open_station(profile, extra, started,
+                                           lambda: stopper.signal is not None)
+        except StartCancelled:
+            stopper.check()
+            raise
         device = opened.device
-        clock = opened.clock or RealClock(profile.cycle.spin_s)
-        where = f"{started.label} on {opened.address}" if started.label else opened.where
         stopper.check()
         try:
             device.configure()
@@ -161,17 +180,17 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
         inbox = Inbox(profile.axes)
         runtime_ref: dict[str, Runtime] = {}
         if profile.telemetry.enabled:
-            from hil.telemetry import Telemetry
-
             telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
                                   lambda: runtime_ref["rt"].status if "rt" in runtime_ref
                                   else {}, inbox, profile_mod.schema())
         journal = Journal(out / "journal.jsonl", profile.path, profile.document)
-        runtime = Runtime(program, device, clock, journal=journal, telemetry=telemetry,
-                          inbox=inbox, progress=say, injection=injection)
+        runtime = Runtime(program, device, opened.clock or RealClock(profile.cycle.spin_s),
+                          journal=journal, telemetry=telemetry, inbox=inbox, progress=say,
+                          injection=injection)
         runtime_ref["rt"] = runtime
         stopper.runtime = runtime
         stopper.check()
+        where = f"{started.label} on {opened.address}" if started.label else opened.where
         say(f"station {profile.station}: {where}, cycle {profile.cycle.period_s * 1000:g} ms")
         if telemetry is not None:
             endpoints = ", ".join(telemetry.endpoints or profile.telemetry.connect)
@@ -182,29 +201,37 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
             device.shutdown()
             if device.safe_write_error:
                 say(f"safe state at shutdown: {device.safe_write_error}")
-        summary = program.summary()
-        summary["stats"] = stats
-        summary["publish_p50_us"] = runtime.publish_cost.percentile(50) * 1e6
-        if telemetry is not None:
-            summary["telemetry"] = {"published": telemetry.published,
-                                    "dropped": telemetry.dropped,
-                                    "endpoints": telemetry.endpoints}
-            telemetry.publish("summary", json.loads(json.dumps(summary)))
         journal.close({"phase": program.phase.name, "fault": program.fault,
                        "crashed": runtime.crashed})
-        (out / "summary.json").write_text(json.dumps(summary, indent=1))
-        print_summary(summary, program, say)
-        if not args.no_plots and program.learning.history["x"] and runtime.crashed is None:
-            for path in plugins.draw_reports(out, program, summary):
-                say(f"wrote {path}")
+        report(args, out, program, runtime, stats, telemetry, say)
         say(f"journal: {out / 'journal.jsonl'} ({journal.seq} cycles)")
     finally:
         if device is not None:
             device.shutdown()
+        if journal is not None:
+            journal.close({"ended": "by an error in hil run"})
         if telemetry is not None:
             telemetry.close()
         started.stop()
+        say.close()
     return outcome(runtime, program, args.timeout, out)
+
+
+def report(args: argparse.Namespace, out: Path, program: Program, runtime: Runtime,
+           stats: dict[str, float], telemetry: Telemetry | None, say: Printer) -> None:
+    """The summary: published, written to ``summary.json``, printed, and the reports drawn."""
+    summary = program.summary()
+    summary["stats"] = stats
+    summary["publish_p50_us"] = runtime.publish_cost.percentile(50) * 1e6
+    if telemetry is not None:
+        summary["telemetry"] = {"published": telemetry.published, "dropped": telemetry.dropped,
+                                "endpoints": telemetry.endpoints}
+        telemetry.publish("summary", json.loads(json.dumps(summary)))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    print_summary(summary, say)
+    if not args.no_plots and program.learning.history["x"] and runtime.crashed is None:
+        for path in plugins.draw_reports(out, program, summary):
+            say(f"wrote {path}")
 
 
 def outcome(runtime: Runtime, program: Program, timeout_s: float, out: Path) -> int:
@@ -231,7 +258,7 @@ def outcome(runtime: Runtime, program: Program, timeout_s: float, out: Path) -> 
     return 1
 
 
-def print_summary(summary: dict[str, Any], program: Program, say: Any) -> None:
+def print_summary(summary: dict[str, Any], say: Callable[[str], None]) -> None:
     say("")
     say(f"phase {summary['phase']}" + (f", fault: {summary['fault']}" if summary["fault"]
                                         else ""))
@@ -250,10 +277,13 @@ def print_summary(summary: dict[str, Any], program: Program, say: Any) -> None:
         for r in summary["imitation"]:
             t, m, e, w = r["target_mm"], r["reached_mm"], r["error_mm"], r["workpiece_error_mm"]
             flag = "  TIMED OUT" if r["timed_out"] else ""
+            measured = "(not measured)" if w is None else f"({w[0]:+5.1f}, {w[1]:+5.1f})"
             say(f"  {r['n']:2d}  ({t[0]:6.1f}, {t[1]:6.1f})  ({m[0]:6.1f}, {m[1]:6.1f})  "
-                f"({e[0]:+5.1f}, {e[1]:+5.1f})  ({w[0]:+5.1f}, {w[1]:+5.1f}){flag}")
-        worst = max(math.hypot(*r["workpiece_error_mm"]) for r in summary["imitation"])
-        say(f"  largest workpiece error on the way: {worst:.1f} mm")
+                f"({e[0]:+5.1f}, {e[1]:+5.1f})  {measured}{flag}")
+        errors = [math.hypot(*r["workpiece_error_mm"]) for r in summary["imitation"]
+                  if r["workpiece_error_mm"] is not None]
+        if errors:
+            say(f"  largest workpiece error on the way: {max(errors):.1f} mm")
     if summary["workpiece_mm"] is not None and summary["imitation"]:
         wx, wy = summary["workpiece_mm"]
         tx, ty = summary["imitation"][-1]["target_mm"]

@@ -25,7 +25,7 @@ from collections.abc import Callable
 from typing import Any, Protocol
 
 from hil.commands import Batch, Command, Fault, Inbox, Resume, Stop
-from hil.contract import Phase, made_safe
+from hil.contract import Phase, safe_image
 from hil.cycle import Clock, CycleStats, Samples, Schedule, Watchdog, WatchdogConfig
 from hil.fault_injection import Injection
 from hil.image import InputImage, OutputImage
@@ -36,6 +36,10 @@ from hil.telemetry import Telemetry
 
 MAX_REJECTION_EVENTS = 8
 """Rejected commands named one by one per cycle; more are counted in one event."""
+LIVE_WINDOW = 3000
+"""The once-a-second stats give percentiles over the newest this many cycles (30 s at 10 ms),
+computed on the publisher's thread: over a full ring of 65536 the five percentiles took 6 ms,
+21 ms on a loaded host, which on the cycle thread was an overrun every second."""
 
 
 class IoDevice(Protocol):
@@ -69,11 +73,6 @@ class CycleProgram(Protocol):
     def view(self) -> ProgramView: ...
 
     def fail(self, reason: str) -> None: ...
-
-
-def safe(outputs: OutputImage) -> OutputImage:
-    """The station contract's safe state; the magnet and the data words as they are."""
-    return OutputImage(made_safe(outputs.bits), outputs.data)
 
 
 class Runtime:
@@ -146,8 +145,10 @@ class Runtime:
             if watch is not None:
                 watch.close()
         if self.last_outputs is not None and self.crashed is None:
-            self.device.write(safe(self.last_outputs))
-        self._publish_stats()
+            self.device.write(safe_image(self.last_outputs))
+        final = self._status()
+        if self.telemetry is not None:
+            self.telemetry.publish("stats", dict(final))
         return self.stats.report(self.schedule)
 
     def _stage(self, name: str, slot: int) -> None:
@@ -174,8 +175,6 @@ class Runtime:
                 self.watchdog.rearm()
             self._stage("step", slot)
             outputs = self.program.step(inputs, slot, tuple(batch.commands))
-            if self.watchdog.tripped is not None:
-                outputs = safe(outputs)
             self._stage("write", slot)
             t_write = clock.now()
             self.device.write(outputs)
@@ -240,8 +239,7 @@ class Runtime:
         reason = f"{type(exc).__name__} in the {stage} stage at slot {slot}: {exc}"
         self.crashed = reason
         self.crash_traceback = traceback.format_exc()
-        last = self.last_outputs or OutputImage({})
-        outputs = safe(last)
+        outputs = safe_image(self.last_outputs)
         try:
             self.device.write(outputs)
             self.last_outputs = outputs
@@ -257,11 +255,11 @@ class Runtime:
                     "slot": slot, "t": started, "crash": reason,
                     "in": None if inputs is None else inputs.to_json(),
                     "cmd": [c.text for c in batch.commands], "out": outputs.to_json()})
-        try:
+        with contextlib.suppress(Exception):
             self._report_events()
-            self._publish_stats()
-        except Exception:
-            pass
+            status = self._status(LIVE_WINDOW)  # now: the status queryable says it crashed
+            if self.telemetry is not None:
+                self.telemetry.publish("stats", dict(status))
 
     def _report_events(self) -> None:
         events = self.program.events
@@ -291,13 +289,23 @@ class Runtime:
         return view.to_json(self.period, ok, bits)
 
     def _publish_stats(self) -> None:
-        report: dict[str, Any] = dict(self.stats.report(self.schedule))
+        """Once a second: the report is built on the publisher's thread, not the cycle's."""
+        if self.telemetry is not None:
+            self.telemetry.publish("stats", LIVE_WINDOW, self._live_status)
+
+    def _live_status(self, last: int) -> dict[str, Any]:
+        return dict(self._status(last))
+
+    def _status(self, last: int | None = None) -> dict[str, Any]:
+        """The statistics and where the process is; also what the status queryable answers."""
+        report: dict[str, Any] = dict(self.stats.report(self.schedule, last))
         if self.telemetry is not None:
             report["telemetry_dropped"] = self.telemetry.dropped
             report["telemetry_published"] = self.telemetry.published
             report["telemetry_events_lost"] = self.telemetry.events_lost
         if self.journal is not None:
             report["journal_lost"] = self.journal.dropped
+            report["journal_error"] = self.journal.error
         report["commands_rejected"] = self.rejected
         report["commands_dropped"] = self.commands_dropped
         report["phase"] = self.program.phase.name
@@ -305,8 +313,7 @@ class Runtime:
         if self.crashed is not None:
             report["crashed"] = self.crashed
         self.status = report
-        if self.telemetry is not None:
-            self.telemetry.publish("stats", dict(report))
+        return report
 
 
 class StallWatch:

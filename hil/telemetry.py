@@ -37,7 +37,7 @@ from typing import Any
 
 import zenoh
 
-from hil.commands import Inbox
+from hil.commands import MAX_COMMAND_BYTES, Inbox
 from hil.errors import UserError
 from hil.offcycle import OffCycleWorker
 from hil.profile import TelemetryConfig
@@ -78,6 +78,21 @@ def open_session(config: zenoh.Config, what: str) -> zenoh.Session:
         raise UserError(f"{what}: Zenoh refused the session: {exc}") from None
 
 
+def offer(inbox: Inbox, payload: zenoh.ZBytes) -> None:
+    """A command's payload to the inbox; one too long is refused before it is copied."""
+    size = len(payload)
+    if size > MAX_COMMAND_BYTES:
+        inbox.refuse(f"{size} bytes: longer than the {MAX_COMMAND_BYTES} a command may have")
+    else:
+        inbox.offer(payload.to_bytes())
+
+
+def replying(answer: Callable[[], Any]) -> Callable[[zenoh.Query], None]:
+    """A queryable's handler: ``answer()`` as JSON."""
+    return lambda q: q.reply(q.key_expr, json.dumps(answer()).encode(),
+                             encoding=zenoh.Encoding.APPLICATION_JSON)
+
+
 def listening_locators(session: zenoh.Session, mode: str) -> list[str]:
     """The endpoints the session really listens on (port 0 resolved), from the admin space."""
     selector = f"@/{session.zid()}/{mode}"
@@ -94,21 +109,32 @@ class Telemetry:
                  profile_schema: dict[str, Any] | None = None) -> None:
         self.config = config
         self.prefix = f"hil/{station}"
-        listen = config.listen if config.mode != "client" else ()
-        endpoints = ", ".join([*listen, *config.connect])
-        self.session = open_session(session_config(config.mode, listen, config.connect),
-                                    f"telemetry ({config.mode} on {endpoints})")
-        self.endpoints = listening_locators(self.session, config.mode) if listen else []
         self.published = 0
         self.put_errors = 0
         self.unrouted = 0
         """Samples put while no router was connected (``connect`` set): lost for everyone."""
-        self._linked = True
-        self._link_checked = 0.0
         self.confirmed_s: float | None = None
         """How long the delivery confirmation at ``close`` took; None if there was none."""
+        self.closed = False
+        self._linked = True
+        self._link_checked = 0.0
         self._seq: dict[str, int] = {}
         self._lock = threading.Lock()
+        listen = config.listen if config.mode != "client" else ()
+        endpoints = ", ".join([*listen, *config.connect])
+        self.session = open_session(session_config(config.mode, listen, config.connect),
+                                    f"telemetry ({config.mode} on {endpoints})")
+        try:
+            self.endpoints = listening_locators(self.session, config.mode) if listen else []
+            self._declare(profile_json, profile_schema or {}, status, inbox)
+        except BaseException:
+            self.session.close()  # nothing half-made stays open
+            raise
+        self._worker: OffCycleWorker[tuple[str, int, Any, Encoder | None]] = OffCycleWorker(
+            "telemetry", self._put, config.queue, reserve=RESERVE)
+
+    def _declare(self, profile_json: dict[str, Any], profile_schema: dict[str, Any],
+                 status: Callable[[], dict[str, Any]], inbox: Inbox | None) -> None:
         # state samples may be dropped under congestion; events, stats and the summary wait
         self._publishers = {
             kind: self.session.declare_publisher(
@@ -117,29 +143,15 @@ class Telemetry:
                                     else zenoh.CongestionControl.BLOCK))
             for kind in KINDS
         }
-        profile_bytes = json.dumps(profile_json).encode()
-        schema_bytes = json.dumps(profile_schema or {}).encode()
-        self._queryables = [
-            self.session.declare_queryable(
-                f"{self.prefix}/profile",
-                lambda q: q.reply(q.key_expr, profile_bytes,
-                                  encoding=zenoh.Encoding.APPLICATION_JSON)),
-            self.session.declare_queryable(
-                f"{self.prefix}/profile/schema",
-                lambda q: q.reply(q.key_expr, schema_bytes,
-                                  encoding=zenoh.Encoding.APPLICATION_JSON)),
-            self.session.declare_queryable(
-                f"{self.prefix}/status",
-                lambda q: q.reply(q.key_expr, json.dumps(status()).encode(),
-                                  encoding=zenoh.Encoding.APPLICATION_JSON)),
-        ]
-        self.inbox = inbox
+        answers: dict[str, Callable[[], Any]] = {
+            "profile": lambda: profile_json, "profile/schema": lambda: profile_schema,
+            "status": status}
+        self._queryables = [self.session.declare_queryable(f"{self.prefix}/{key}",
+                                                           replying(answer))
+                            for key, answer in answers.items()]
         self._commands = (self.session.declare_subscriber(
-            f"{self.prefix}/command", lambda s: inbox.offer(s.payload.to_bytes()))
+            f"{self.prefix}/command", lambda s: offer(inbox, s.payload))
             if inbox is not None else None)
-        self._worker: OffCycleWorker[tuple[str, int, Any, Encoder | None]] = OffCycleWorker(
-            "telemetry", self._put, config.queue, reserve=RESERVE)
-        self.closed = False
 
     @property
     def events_lost(self) -> int:

@@ -17,7 +17,7 @@ from typing import Any
 import zenoh
 
 from hil.errors import UserError
-from hil.telemetry import session_config
+from hil.telemetry import open_session, session_config
 
 IDLE_POLL_S = 0.05
 
@@ -54,13 +54,44 @@ def state_line(key: str, m: dict[str, Any]) -> str:
             f"muE {cells}{fault}")
 
 
+def decode(payload: bytes) -> dict[str, Any]:
+    """A sample as a JSON object; anything else (a peer's bytes, a list) kept raw."""
+    try:
+        message = json.loads(payload)
+    except ValueError:
+        message = None
+    if isinstance(message, dict):
+        return message
+    return {"raw": payload[:200].decode("utf-8", "replace")}
+
+
+def line(kind: str, key: str, m: dict[str, Any]) -> str | None:
+    """The human line for a sample (None: not shown); a sample of the wrong shape is shown
+    raw, never a crash."""
+    station = key.split("/")[1] if key.count("/") >= 1 else key
+    try:
+        if kind == "state":
+            return state_line(key, m)
+        if kind == "event":
+            return f"{station} event: {m.get('text')}"
+        if kind == "stats":
+            return (f"{station} stats: lateness p99 {float(m.get('lateness_p99_us', 0)):.1f} us,"
+                    f" skipped {m.get('skipped_slots')}, dropped {m.get('telemetry_dropped')}")
+    except (TypeError, ValueError, AttributeError):
+        return f"{key}: {json.dumps(m)[:200]}"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.duration <= 0:
-        raise UserError(f"--duration {args.duration}: must be > 0")
+    if not 0 < args.duration < float("inf"):
+        raise UserError(f"--duration {args.duration}: must be a number of seconds above 0")
+    if not 0 < args.rate < float("inf"):
+        raise UserError(f"--rate {args.rate}: must be a number of lines a second above 0")
     for e in args.connect:
         if "/" not in e:
             raise UserError(f"--connect {e!r}: expected PROTOCOL/ADDRESS:PORT")
-    session = zenoh.open(session_config("client", [], args.connect))
+    session = open_session(session_config("client", [], args.connect),
+                           f"--connect {', '.join(args.connect)}")
     stop = {"now": False}
     signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
     subscriber = session.declare_subscriber(f"hil/{args.station}/**",
@@ -76,25 +107,16 @@ def run(args: argparse.Namespace) -> int:
                 continue
             received += 1
             key = str(sample.key_expr)
-            try:
-                message = json.loads(sample.payload.to_string())
-            except ValueError:
-                message = {"raw": sample.payload.to_string()}
+            message = decode(sample.payload.to_bytes())
             kind = key.rsplit("/", 1)[-1]
             if args.json:
                 print(json.dumps({"key": key, **message}), flush=True)
-            elif kind == "state":
-                now = time.monotonic()
-                if now - last_state_line >= 1.0 / args.rate:
-                    last_state_line = now
-                    print(state_line(key, message), flush=True)
-            elif kind == "event":
-                print(f"{key.split('/')[1]} event: {message.get('text')}", flush=True)
-            elif kind == "stats":
-                print(f"{key.split('/')[1]} stats: lateness p99 "
-                      f"{message.get('lateness_p99_us', 0):.1f} us, skipped "
-                      f"{message.get('skipped_slots')}, dropped "
-                      f"{message.get('telemetry_dropped')}", flush=True)
+            elif kind != "state" or time.monotonic() - last_state_line >= 1.0 / args.rate:
+                if kind == "state":
+                    last_state_line = time.monotonic()
+                text = line(kind, key, message)
+                if text is not None:
+                    print(text, flush=True)
             if (args.count and received >= args.count) or (
                     args.until_summary and kind == "summary"):
                 break

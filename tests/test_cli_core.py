@@ -158,3 +158,50 @@ def test_a_users_mistake_is_one_line_and_exit_2(tmp_path, args, needle):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle.format(**fill) in lines[0], r.stderr
     assert "Traceback" not in r.stdout + r.stderr
+
+
+def test_the_watcher_shows_whatever_a_peer_publishes_without_crashing():
+    from hil.watch_cmd import decode, line
+
+    assert decode(b"[1, 2]") == {"raw": "[1, 2]"}
+    assert decode(b"\xff\xfe") == {"raw": "\ufffd\ufffd"}
+    assert decode(b'{"text": "hi"}') == {"text": "hi"}
+    assert line("event", "hil/s1/event", {"text": "hi"}) == "s1 event: hi"
+    odd = line("stats", "hil/s1/stats", {"lateness_p99_us": "x"})
+    assert odd.startswith("hil/s1/stats: ")
+    assert line("state", "hil/s1/state", {"t_s": "x", "mu_e": 5}).startswith("hil/s1/state")
+
+
+def test_the_summary_of_a_station_without_a_workpiece_sensor_prints():
+    from hil.run_cmd import print_summary
+
+    lines = []
+    summary = {"phase": "DONE", "fault": None, "patterns": {"x": [1.0], "y": [1.0]},
+               "transition_states_mm": [(0.0, 0.0), (350.0, 250.0)], "trajectory": ["k21", "k14"],
+               "imitation_mode": "replay", "workpiece_mm": None,
+               "imitation": [{"n": 1, "target_mm": [350.0, 250.0], "reached_mm": [349.0, 251.0],
+                              "error_mm": [-1.0, 1.0], "workpiece_error_mm": None,
+                              "timed_out": False}],
+               "stats": {"cycles": 1, "skipped_slots": 0, "overruns": 0, "lateness_p50_us": 1.0,
+                         "lateness_p99_us": 1.0, "lateness_max_us": 1.0, "io_p50_us": 1.0,
+                         "io_p99_us": 1.0}}
+    print_summary(summary, lines.append)
+    assert any("(not measured)" in text for text in lines)
+    assert not any("largest workpiece error" in text for text in lines)
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-3", "soon"])
+def test_a_timeout_that_is_no_number_of_seconds_is_one_line(tmp_path, value):
+    r = hil("run", "--virtual", "--out", str(tmp_path), "--timeout", value, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "--timeout" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_replay_of_a_header_without_a_profile_is_one_line(tmp_path):
+    from hil.journal import FORMAT, seal
+
+    path = tmp_path / "j.jsonl"
+    path.write_text(seal({"format": FORMAT, "profile_path": 7, "profile": []}) + "\n")
+    r = hil("replay", str(path), timeout=60)
+    assert r.returncode == 2 and "the header holds no profile" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr

@@ -170,6 +170,16 @@ def test_wire_break_faults_the_axis_and_resume_completes():
     assert phases(program)[-5:] == ["FAULT", "HOLD", "HOME", "IMITATE", "DONE"]
     assert "resume: home, then IMITATE" in [t for _, t in program.events]
     assert program.summary()["workpiece_mm"] is not None
+    # carried through the fault, the homing and the new start of the imitation: the magnet
+    # never went off until the put-down at the end, and no second pick was made
+    assert "imitation resumed with the workpiece in the gripper: no new pick" in [
+        t for _, t in program.events]
+    released = next(slot for slot, o in recorder.written if slot > seen["break"]
+                    and o.bits.get("magnet") is False)
+    put_down = next(s for s, t in program.events if t.startswith("workpiece put down"))
+    assert released > seen["resume"] and released <= put_down
+    assert all(o.bits.get("magnet") is not False for slot, o in recorder.written
+               if seen["break"] <= slot < released)
 
 
 def test_stop_command_leaves_the_valves_safe():
@@ -187,3 +197,27 @@ def test_bound_is_the_band_plus_four_sigma():
     p = profile.load()
     assert workpiece_bound_mm(p) == pytest.approx(4.0 + 4 * 0.3)
     assert not math.isnan(workpiece_bound_mm(p))
+
+
+def test_a_magnet_the_program_never_commanded_is_left_out_of_its_outputs():
+    """A bridge started while the station still holds a workpiece (after a crash) must not
+    switch the magnet off in its first cycle."""
+    program, _, recorder, _ = run_virtual(['lfd.demonstration="simulation"'], max_s=2.0)
+    first = recorder.written[0][1]
+    assert "magnet" not in first.bits and not any(first.bits[v] for v in VALVES)
+
+
+@pytest.mark.parametrize(("mode", "answer"), [
+    ("replay", "target x=520.0: ignored: replay follows the stored states"),
+    ("closed_loop", "new x target 520 mm")])
+def test_a_target_says_what_became_of_it(mode, answer):
+    sent = {}
+
+    def hook(rt):
+        if rt.program.phase is Phase.IMITATE and "done" not in sent:
+            sent["done"] = True
+            rt.pending.append(Target("x", 520.0))
+
+    program, *_ = run_virtual(['lfd.demonstration="simulation"', f'lfd.imitation="{mode}"'],
+                              hook=hook)
+    assert answer in [t for _, t in program.events]

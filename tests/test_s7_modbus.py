@@ -73,14 +73,25 @@ def test_half_open_plc_is_left_after_a_bounded_number_of_timeouts(plc):
     d.activate()
     images = cycles(d, 2.0, OUT)
     assert not any(i.ok for i in images)
+    # the check of the map at each connect times out: that connection is closed at once
     assert "no reply within 20 ms" in images[0].fault
-    assert any(f"{MAX_TIMEOUTS} timeouts in a row: connection closed" in (i.fault or "")
-               for i in images)
+    assert all("reconnect in" in i.fault for i in images[1:])
     # reconnected again and again, the gaps growing to the cap (20, 40, 80, 160 ms) plus the
     # timeouts before each close
     assert server.connections >= 4
     gaps = [b - a for a, b in zip(server.connected_at, server.connected_at[1:], strict=False)]
     assert max(gaps) > 2 * min(gaps)
+    d.shutdown()
+
+
+def test_a_plc_that_falls_silent_is_left_after_max_timeouts(plc):
+    server = plc(lambda req: [good_reply(req)] if req.connection == 1 and req.index < 4 else [])
+    d, _ = device_for(server)
+    d.activate()  # the map is checked and answered; then nothing more
+    images = cycles(d, 0.5)
+    faults = [i.fault for i in images]
+    assert any(f"{MAX_TIMEOUTS} timeouts in a row: connection closed" in f for f in faults)
+    assert server.connections >= 2
     d.shutdown()
 
 

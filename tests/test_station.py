@@ -91,7 +91,9 @@ def test_plc_watchdog_drops_the_valves_and_keeps_the_magnet(cfg):
     assert not st.outputs().x_extend and st.outputs().magnet
     assert st.watchdog_tripped and st.watchdog_trips == 1
     assert st.holding_words()["status"] & 2
-    st.write_holding({"heartbeat": 2})  # the bridge is back
+    st.write_holding({"heartbeat": 2})  # the bridge is back: nothing stale comes back
+    assert not st.outputs().x_extend and st.outputs().magnet
+    st.command({"x_extend": True})  # what it commands now counts
     assert st.outputs().x_extend
 
 

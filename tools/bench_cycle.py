@@ -157,7 +157,7 @@ def io_comparison(cycles: int) -> dict[str, Any]:
         # a generous timeout: the bench measures the time of good requests, and a host stall
         # must not turn one into a fault (the faults are counted and printed all the same)
         config = profile_mod.load(overrides=[f"modbus.port={port}", "cycle.period_ms=200",
-                                             "modbus.timeout_ms=50"])
+                                             "cycle.max_cycle_ms=1000", "modbus.timeout_ms=50"])
         modbus = config.section("modbus", ModbusConfig)
         device = S7ModbusDevice(modbus, config.section("io", IoMap), config.cycle.period_s)
         device.configure()

@@ -19,13 +19,11 @@ from typing import Any, cast
 import can
 import cantools
 from hil_tools.plugins import CAN_NODES, CanNodesConfig
-from hil_tools.station.plc import Station
+from hil_tools.station.plc import RealTime, Station
 
 from hil import profile as profile_mod
 from hil.errors import UserError
 from hil.profile import Profile
-
-MAX_CATCH_UP_STEPS = 500
 
 
 def open_bus(config: CanNodesConfig) -> can.BusABC:
@@ -126,24 +124,17 @@ class CanEmulator:
                 self.send_errors += 1
 
     def run(self, stop: Any, duration_s: float | None = None) -> None:
-        dt = self.station.config.step_s
+        clock = RealTime(self.station)
         t0 = time.monotonic()
-        done = 0
         while not stop() and (duration_s is None or time.monotonic() - t0 < duration_s):
             for _ in range(200):
                 frame = self.bus.recv(timeout=0)
                 if frame is None:
                     break
                 self.handle(frame)
-            due = int((time.monotonic() - t0) / dt)
-            if due - done > MAX_CATCH_UP_STEPS:
-                t0 += (due - done - MAX_CATCH_UP_STEPS) * dt
-                due = done + MAX_CATCH_UP_STEPS
-            for _ in range(due - done):
-                self.station.step()
-            done = due
+            clock.catch_up()
             self.send_due(self.station.plant.time_s)
-            frame = self.bus.recv(timeout=dt / 2)  # wait for traffic or the next step
+            frame = self.bus.recv(timeout=clock.dt / 2)  # wait for traffic or the next step
             if frame is not None:
                 self.handle(frame)
 

@@ -123,7 +123,9 @@ class Hub:
                 while b">" in buffer:
                     message, _, buffer = buffer.partition(b">")
                     start = message.rfind(b"<")
-                    if start >= 0:
+                    if len(message) - start > MAX_LINE:
+                        self.reject(client, "line too long")
+                    elif start >= 0:
                         self.handle(client, message[start + 1:].decode("ascii", "replace"))
                 if len(buffer) > MAX_LINE:
                     buffer = b""
@@ -159,6 +161,18 @@ class Hub:
                 self.reject(client, "bad error id")
         else:
             self.reject(client, "unknown command")
+
+    def tend(self, client: Client) -> None:
+        """Now and then: release frames held past a handshake; let a client go that has not
+        read for ``SLOW_CLIENT_S`` (also when no frame for it comes any more)."""
+        now = time.monotonic()
+        if client.pending and now >= client.ready_at:
+            client.writer.write(b"".join(client.pending))
+            client.pending.clear()
+        if client.over_since is not None and now - client.over_since > SLOW_CLIENT_S:
+            client.writer.close()
+        elif client.backlog() <= MAX_PENDING_BYTES:
+            client.over_since = None
 
     def reject(self, client: Client, why: str) -> None:
         """Count a refused line. The sender is told nothing: python-can's client reads any
@@ -200,10 +214,8 @@ async def serve(port: int, announce: bool = True, allow_error_injection: bool = 
         while not stop.is_set():
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(stop.wait(), timeout=GRACE_S)
-            for client in list(hub.clients):  # release frames held past a handshake
-                if client.pending and time.monotonic() >= client.ready_at:
-                    client.writer.write(b"".join(client.pending))
-                    client.pending.clear()
+            for client in list(hub.clients):
+                hub.tend(client)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -8,7 +8,7 @@ imported when one is run or started.
 from __future__ import annotations
 
 import argparse
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Annotated, Any
 
 from hil_tools.station.config import EMULATOR_WORDS, STATION_TABLES
@@ -98,9 +98,9 @@ def s7_run(args: argparse.Namespace) -> int:
     return s7_emulator.run(args)
 
 
-def s7_start(profile: Profile, overrides: list[str]) -> Started:
+def s7_start(profile: Profile, overrides: list[str], cancelled: Callable[[], bool]) -> Started:
     child = Child([*emulator_args("s7", profile, overrides), "--port", "0"], LISTENING,
-                  "S7 emulator", profile.core.station.start_timeout_s)
+                  "S7 emulator", profile.core.station.start_timeout_s, cancelled=cancelled)
     return Started([child], [f"modbus.port={child.port()}"],
                    f"S7 emulator (pid {child.pid})")
 
@@ -124,21 +124,23 @@ def can_run(args: argparse.Namespace) -> int:
     return can_emulator.run(args)
 
 
-def can_start(profile: Profile, overrides: list[str]) -> Started:
+def can_start(profile: Profile, overrides: list[str], cancelled: Callable[[], bool]
+              ) -> Started:
     """The hub (when the profile asks for one), then the nodes on it."""
     nodes = profile.section("can", CanNodesConfig)
     wait_s = profile.core.station.start_timeout_s
     started = Started()
     extra = list(overrides)
     if nodes.interface == "socketcand" and nodes.start_hub:
-        hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub", wait_s)
+        hub = Child(["can-hub", "--port", "0"], LISTENING, "CAN hub", wait_s,
+                    cancelled=cancelled)
         started.children.append(hub)
         started.overrides.append(f"can.port={hub.port()}")
         extra += started.overrides
     try:
         started.children.append(Child(emulator_args("can", profile, extra),
                                        r"emulating the gantry's CAN nodes", "CAN emulator",
-                                       wait_s))
+                                       wait_s, cancelled=cancelled))
     except BaseException:
         started.stop()
         raise

@@ -56,8 +56,10 @@ def imitation(path: Path, summary: dict[str, Any]) -> Path:
             "s-", markersize=4, label="targets driven")
     ax.plot([r["reached_mm"][0] for r in rows], [r["reached_mm"][1] for r in rows], "x",
             markersize=7, label="reached (transducers)")
-    ax.plot([r["workpiece_mm"][0] for r in rows], [r["workpiece_mm"][1] for r in rows], ".",
-            label="workpiece (station)")
+    measured = [r for r in rows if r["workpiece_mm"] is not None]  # a real PLC: none
+    if measured:
+        ax.plot([r["workpiece_mm"][0] for r in measured],
+                [r["workpiece_mm"][1] for r in measured], ".", label="workpiece (station)")
     if summary["workpiece_mm"] is not None:
         ax.plot(*summary["workpiece_mm"], "*", markersize=12, label="workpiece put down")
     x_cell, y_cell = summary["trajectory"]
@@ -69,8 +71,12 @@ def imitation(path: Path, summary: dict[str, Any]) -> Path:
     n = [r["n"] for r in rows]
     bx.plot(n, [r["error_mm"][0] for r in rows], "o-", label="X error (transducer)")
     bx.plot(n, [r["error_mm"][1] for r in rows], "s-", label="Y error (transducer)")
-    bx.plot(n, [r["workpiece_error_mm"][0] for r in rows], "o:", label="X error (workpiece)")
-    bx.plot(n, [r["workpiece_error_mm"][1] for r in rows], "s:", label="Y error (workpiece)")
+    if measured:
+        m = [r["n"] for r in measured]
+        bx.plot(m, [r["workpiece_error_mm"][0] for r in measured], "o:",
+                label="X error (workpiece)")
+        bx.plot(m, [r["workpiece_error_mm"][1] for r in measured], "s:",
+                label="Y error (workpiece)")
     bx.axhline(0, color="gray", linewidth=0.8)
     bx.set_xlabel("transition state")
     bx.set_ylabel("reached - target (mm)")

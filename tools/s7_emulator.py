@@ -21,13 +21,12 @@ import argparse
 import asyncio
 import contextlib
 import logging
-import time
 from collections.abc import Sequence
 from typing import Any
 
 from hil_tools import serving
 from hil_tools.plugins import S7, EmulatedIo
-from hil_tools.station.plc import READ_ONLY, Station
+from hil_tools.station.plc import READ_ONLY, RealTime, Station
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ExceptionResponse, ModbusPDU
 from pymodbus.server import ModbusTcpServer
@@ -38,7 +37,6 @@ from hil.errors import UserError
 from hil.profile import Profile
 
 UNIT_ID = 1
-MAX_CATCH_UP_STEPS = 500
 
 
 class S7Emulator:
@@ -48,7 +46,6 @@ class S7Emulator:
         self.profile = profile
         self.io = io = profile.section("io", EmulatedIo)
         self.station = Station(profile, words=tuple(io.holding_registers))
-        self.stalls = 0
         self._bit_of = {
             "c": {a: n for n, a in io.coils.items()},
             "d": {a: n for n, a in io.discrete_inputs.items()},
@@ -109,22 +106,13 @@ class S7Emulator:
             registers[address - start] = state[name]
 
     async def run_plant(self, stop: asyncio.Event) -> None:
-        """Step the station in real time; a host stall longer than the catch-up limit is
-        dropped (counted in ``stalls``) rather than replayed in a burst."""
-        dt = self.station.config.step_s
-        t0 = time.monotonic()
-        done = 0
+        """Step the station in real time, between requests (one asyncio loop)."""
+        clock = RealTime(self.station)
+        self.clock = clock
         while not stop.is_set():
-            due = int((time.monotonic() - t0) / dt)
-            if due - done > MAX_CATCH_UP_STEPS:
-                self.stalls += 1
-                t0 += (due - done - MAX_CATCH_UP_STEPS) * dt
-                due = done + MAX_CATCH_UP_STEPS
-            for _ in range(due - done):
-                self.station.step()
-            done = due
+            clock.catch_up()
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(stop.wait(), timeout=dt)
+                await asyncio.wait_for(stop.wait(), timeout=clock.dt)
 
     def trace_pdu(self, sending: bool, pdu: ModbusPDU) -> ModbusPDU:
         """MB_SERVER's counters: requests received, exception responses sent."""

@@ -39,9 +39,6 @@ class Teleoperation:
     def arm(self) -> None:
         self.state = StrokeState.ARMED
 
-    def handler(self, axis: str) -> object:
-        return lambda tick, bits: self.step(axis, tick, bits)
-
     def step(self, axis: str, tick: Tick, bits: dict[str, bool]) -> Outcome:
         inputs = tick.inputs
         plus, minus = inputs.bits[f"joystick_{axis}_plus"], inputs.bits[f"joystick_{axis}_minus"]

@@ -6,13 +6,12 @@ from hil.contract import AXES
 from hil.lfd.sensors import Sensors
 from hil.lfd.steps import Failed, Next, Outcome, Tick, valves
 
-HOME_LIMIT_S = 10.0
-
 
 class Homing:
-    def __init__(self, sensors: Sensors, period_s: float) -> None:
+    def __init__(self, sensors: Sensors, period_s: float, limit_s: float) -> None:
         self.sensors = sensors
-        self.limit_cycles = HOME_LIMIT_S / period_s
+        self.limit_s = limit_s
+        self.limit_cycles = limit_s / period_s
 
     def step(self, tick: Tick, bits: dict[str, bool]) -> Outcome:
         home = True
@@ -23,5 +22,5 @@ class Homing:
         if home and tick.inputs.bits["z_up"]:
             return Next()
         if tick.in_phase > self.limit_cycles:
-            return Failed(f"homing did not finish within {HOME_LIMIT_S:g} s")
+            return Failed(f"homing did not finish within {self.limit_s:g} s")
         return None

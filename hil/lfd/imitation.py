@@ -84,6 +84,8 @@ class Imitation:
     """Cycles the final state has been held in the band."""
     workpiece_mm: State | None = None
     put_down: bool = False
+    held_timed_out: bool = False
+    """The final state was not held in the band before the put-down."""
     _target: State = (0.0, 0.0)
 
     def run(self, tick: Tick, bits: dict[str, bool]) -> Outcome:
@@ -141,7 +143,12 @@ class Imitation:
 
     def _hold(self, bits: dict[str, bool]) -> None:
         self.still = self.still + 1 if self._position(bits) else 0
-        if self.still >= self.z_cycles or self.timer > self.move_timeout_cycles:
+        if self.still >= self.z_cycles:
+            self.step, self.timer = Step.PLACE, 0
+        elif self.timer > self.move_timeout_cycles:
+            self.log(f"the final state did not stand in the band for {self.z_cycles} cycles "
+                     f"within the move timeout: put down where it is")
+            self.held_timed_out = True
             self.step, self.timer = Step.PLACE, 0
 
     def _move(self, inputs: InputImage, bits: dict[str, bool]) -> None:

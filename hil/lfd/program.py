@@ -11,6 +11,7 @@ from hil.commands import Command, Fault, Resume, Stop, Target
 from hil.contract import AXES, MAGNET, Phase, safe_bits
 from hil.image import InputImage, OutputImage
 from hil.lfd.demonstration import Simulation, Teleoperation
+from hil.lfd.gripper import Step
 from hil.lfd.homing import Homing
 from hil.lfd.imitation import Imitation
 from hil.lfd.learning import Learning
@@ -38,7 +39,7 @@ class Program:
         self.learning = Learning(cfg, self.sensors, self.log)
         self.teleoperation = Teleoperation(cfg, self.sensors, self.learning, self.log)
         self.simulation = Simulation(cfg, self.learning, self.log)
-        self.homing = Homing(self.sensors, period)
+        self.homing = Homing(self.sensors, period, cfg.home_timeout_s)
         self.positioning = PositionerConfig(
             cfg.band_mm, cfg.band_hysteresis_mm, cfg.stop_time_s, cfg.pulse_below_mm,
             max(1, math.ceil(cfg.min_pulse_s / period)),
@@ -46,7 +47,9 @@ class Program:
         self.positioners = {a: Positioner(self.positioning) for a in AXES}
         self.imitation: Imitation | None = None
         self.trajectory_states: list[tuple[float, float]] = []
-        self.magnet = False
+        self.magnet: bool | None = None
+        """The magnet as last commanded; None until then: a bridge started while the station
+        holds a workpiece (after a crash) leaves the magnet as it is."""
         self.handlers: dict[Phase, Handler] = {
             Phase.HOME: self.homing.step,
             Phase.UNLEARN: self.learning.unlearn,
@@ -97,7 +100,7 @@ class Program:
             if isinstance(outcome, Failed):
                 bits = safe_bits(self.magnet)
             self._follow(outcome, slot)
-        self.magnet = bits[MAGNET]
+        self.magnet = bits.get(MAGNET, self.magnet)
         return OutputImage(bits, {"heartbeat": slot & 0xFFFF, "lfd_phase": int(self.phase)})
 
     def fail(self, reason: str) -> None:
@@ -120,9 +123,10 @@ class Program:
         elif isinstance(command, Stop):
             self.plan.stop(slot, "stopped by the operator")
         elif isinstance(command, Target):
-            strategy = self.imitation.strategy if self.imitation is not None else None
+            strategy = self.imitation.strategy if self.phase is Phase.IMITATE and \
+                self.imitation is not None else None
             self.log(strategy.retarget(command) if strategy is not None
-                     else f"new {command.axis} target {command.mm:g} mm")
+                     else f"{command.text}: ignored: no imitation is running")
         elif isinstance(command, Fault):
             self.supervisor.enter_fault(command.reason, slot)
 
@@ -147,9 +151,13 @@ class Program:
             if self.cfg.imitation == "closed_loop" else Replay(states))
         self.log(f"imitation of ({trajectory.x_cell}, {trajectory.y_cell}) "
                  f"[{self.cfg.imitation}]: {len(states)} transition states")
-        return Imitation(strategy, self.sensors, self.positioners, self.log, self.period,
-                         max(1, round(self.cfg.z_time_s / self.period)),
-                         self.cfg.move_timeout_s / self.period)
+        imitation = Imitation(strategy, self.sensors, self.positioners, self.log, self.period,
+                              max(1, round(self.cfg.z_time_s / self.period)),
+                              self.cfg.move_timeout_s / self.period)
+        if self.magnet:  # resumed while carrying the workpiece: no new pick, Z up and go
+            imitation.step = Step.LIFT
+            self.log("imitation resumed with the workpiece in the gripper: no new pick")
+        return imitation
 
     def _imitate(self, tick: Tick, bits: dict[str, bool]) -> Outcome:
         assert self.imitation is not None
@@ -189,4 +197,5 @@ class Program:
             "workpiece_mm": None if im is None or im.workpiece_mm is None
             else list(im.workpiece_mm),
             "put_down": im is not None and im.put_down,
+            "final_hold_timed_out": im is not None and im.held_timed_out,
         }

@@ -43,7 +43,7 @@ class Replay:
         return self.states[n] if n < len(self.states) else None
 
     def retarget(self, command: Target) -> str:
-        return f"new {command.axis} target {command.mm:g} mm"
+        return f"{command.text}: ignored: replay follows the stored states"
 
 
 class ClosedLoop:

@@ -91,6 +91,7 @@ def test_injected_error_frame_and_garbage(hub):
         raw.sendall(b"< inject-error 20000040 >")
         m = drain(listener, 1)[0]
         assert m.is_error_frame and m.arbitration_id & 0x40
+        raw.sendall(b"< send 0F1 8 " + b"1 " * 2000 + b">")  # 4 kB in one segment: refused
         raw.sendall(b"< send 0F0 2 a b >")
         m = drain(listener, 1)[0]
         assert (m.arbitration_id, bytes(m.data)) == (0x0F0, b"\x0a\x0b")

@@ -159,7 +159,7 @@ def test_bad_remote_commands_during_closed_loop_imitation_are_rejected(tmp_path,
         "command rejected: 'target x=800': x 800 mm is outside 0..700 mm",
         "command rejected: 'target y=-1': y -1 mm is outside 0..500 mm",
         "command rejected: an empty command"]
-    assert texts[4].startswith("command rejected: 10240 bytes starting ")
+    assert texts[4].startswith("command rejected: 10240 bytes")
     assert len(texts) == 5
 
 

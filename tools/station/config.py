@@ -31,7 +31,8 @@ class AxisPlant(Table):
 
 
 class PlantConfig(Table):
-    seed: Annotated[int, Range(-(2**63), 2**63)] = 1
+    seed: Annotated[int, Range(0, 2**63)] = 1
+    """Of the transducer noise and the tutor (numpy's generator takes no negative seed)."""
     step_ms: Annotated[float, Range(0.1, 20)] = 1.0
     x: AxisPlant
     y: AxisPlant

@@ -12,6 +12,7 @@ its state, so a held workpiece is not dropped. Until the first heartbeat the out
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -25,6 +26,7 @@ from hil.profile import Profile
 from hil.s7_analog import to_word
 
 STATUS_RUNNING, STATUS_WATCHDOG, STATUS_AIR, STATUS_CONNECTED = 1, 2, 4, 8
+MAX_CATCH_UP_STEPS = 500
 FAULT_X_WIRE_BREAK, FAULT_Y_WIRE_BREAK = 1, 2
 READ_ONLY = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiece_held",
              "requests", "exceptions")
@@ -55,6 +57,12 @@ class Station:
     @property
     def safe_forced(self) -> bool:
         return self.watchdog_tripped or self.command_timed_out
+
+    def _forget_commands(self) -> None:
+        """A trip clears the commanded valves (the magnet stays): when the heartbeat comes
+        back, nothing of what was commanded before comes back with it."""
+        self.watchdog_trips += 1
+        self.commanded = Outputs(**made_safe(vars(self.commanded)))
 
     def outputs(self) -> Outputs:
         """What the output image holds: the bridge's commands unless the watchdog overrides."""
@@ -115,11 +123,37 @@ class Station:
         if (not self.watchdog_tripped
                 and self.plant.time_s - self.heartbeat_at > self.config.watchdog_s):
             self.watchdog_tripped = True
-            self.watchdog_trips += 1
+            self._forget_commands()
         if (self.command_timeout_s is not None and not self.command_timed_out
                 and self.plant.time_s - self.command_at > self.command_timeout_s):
             self.command_timed_out = True
-            self.watchdog_trips += 1
+            self._forget_commands()
         self.plant.apply(self.outputs())
         self.tutor.step(self.holding.get("lfd_phase", 0))
         self.plant.step()
+
+
+class RealTime:
+    """Steps a station on the wall clock, for the emulators behind a fieldbus.
+
+    ``catch_up()`` does the plant steps that are due since the last call. A host stall longer
+    than ``MAX_CATCH_UP_STEPS`` steps is dropped (counted in ``stalls``) rather than replayed
+    in a burst that would teleport the carriage.
+    """
+
+    def __init__(self, station: Station) -> None:
+        self.station = station
+        self.dt = station.config.step_s
+        self.t0 = time.monotonic()
+        self.done = 0
+        self.stalls = 0
+
+    def catch_up(self) -> None:
+        due = int((time.monotonic() - self.t0) / self.dt)
+        if due - self.done > MAX_CATCH_UP_STEPS:
+            self.stalls += 1
+            self.t0 += (due - self.done - MAX_CATCH_UP_STEPS) * self.dt
+            due = self.done + MAX_CATCH_UP_STEPS
+        for _ in range(due - self.done):
+            self.station.step()
+        self.done = due
