@@ -133,7 +133,7 @@ def test_leaving_active_keeps_the_carried_workpiece(station):
     d.activate()
     off = dict.fromkeys(FORCED_OFF, False)
     drive(station, {**off, "z_down": True, MAGNET: True},
-          lambda i: i.data["workpiece_held"] == 1)  # pick at the origin
+          lambda i: i.data.get("workpiece_held") == 1)  # pick at the origin
     drive(station, {**off, MAGNET: True}, lambda i: i.bits["z_up"])  # lift
     moving = drive(station, {**off, "x_extend": True, "y_extend": True, MAGNET: True},
                    lambda i: i.words["x_position"] > 1000)  # carry it
