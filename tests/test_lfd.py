@@ -202,7 +202,7 @@ def test_bound_is_the_band_plus_four_sigma():
 def test_a_magnet_the_program_never_commanded_is_left_out_of_its_outputs():
     """A bridge started while the station still holds a workpiece (after a crash) must not
     switch the magnet off in its first cycle."""
-    program, _, recorder, _ = run_virtual(['lfd.demonstration="simulation"'], max_s=2.0)
+    _, _, recorder, _ = run_virtual(['lfd.demonstration="simulation"'], max_s=2.0)
     first = recorder.written[0][1]
     assert "magnet" not in first.bits and not any(first.bits[v] for v in VALVES)
 
