@@ -22,7 +22,7 @@ import math
 import threading
 from collections import deque
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 MAX_COMMAND_BYTES = 256
 QUOTE_CHARS = 40
@@ -121,6 +121,7 @@ def _target(text: str, arg: str, lengths: Mapping[str, float]) -> Target:
 @dataclass(frozen=True)
 class Rejected:
     why: str
+    sender: str = ""
 
 
 @dataclass
@@ -131,6 +132,8 @@ class Batch:
     rejected: list[Rejected]
     dropped: int
     """Payloads lost because more than the inbox holds were waiting (counted, never a stop)."""
+    senders: list[str] = field(default_factory=list)
+    """Who sent each command (``hil.access.command_sender``), in the order of ``commands``."""
 
 
 class Inbox:
@@ -147,48 +150,51 @@ class Inbox:
         self.lengths = dict(lengths)
         self.capacity = capacity
         self.per_cycle = per_cycle
-        self._items: deque[Command | Rejected] = deque()
+        self._items: deque[tuple[Command | Rejected, str]] = deque()
         self._lock = threading.Lock()
-        self._stop = False
+        self._stop: str | None = None
+        """Who sent the latched stop."""
         self._dropped = 0
         self.received = 0
 
-    def offer(self, payload: bytes) -> None:
+    def offer(self, payload: bytes, sender: str = "anyone") -> None:
         try:
             item: Command | Rejected = parse(payload, self.lengths)
         except CommandError as exc:
-            item = Rejected(str(exc))
-        self._take_in(item)
+            item = Rejected(str(exc), sender)
+        self._take_in(item, sender)
 
-    def refuse(self, why: str) -> None:
+    def refuse(self, why: str, sender: str = "anyone") -> None:
         """A payload refused before it was read (too long to copy)."""
-        self._take_in(Rejected(why))
+        self._take_in(Rejected(why, sender), sender)
 
-    def _take_in(self, item: Command | Rejected) -> None:
+    def _take_in(self, item: Command | Rejected, sender: str) -> None:
         with self._lock:
             self.received += 1
             if isinstance(item, Stop):
-                self._stop = True
+                self._stop = sender
             elif len(self._items) >= self.capacity:
                 self._dropped += 1
             else:
-                self._items.append(item)
+                self._items.append((item, sender))
 
     def take(self) -> Batch:
         batch = Batch([], [], 0)
         with self._lock:
-            if self._stop:
-                self._stop = False
+            if self._stop is not None:
                 batch.commands.append(Stop())
+                batch.senders.append(self._stop)
+                self._stop = None
             for _ in range(min(self.per_cycle, len(self._items))):
-                item = self._items.popleft()
+                item, sender = self._items.popleft()
                 if isinstance(item, Rejected):
                     batch.rejected.append(item)
                 else:
                     batch.commands.append(item)
+                    batch.senders.append(sender)
             batch.dropped, self._dropped = self._dropped, 0
         return batch
 
     @property
     def waiting(self) -> int:
-        return len(self._items) + int(self._stop)
+        return len(self._items) + int(self._stop is not None)

@@ -60,14 +60,19 @@ def unseal(line: str) -> dict[str, Any]:
 
 
 class Journal:
-    def __init__(self, path: Path, profile_path: Path, document: dict[str, Any]) -> None:
+    def __init__(self, path: Path, profile_path: Path, document: dict[str, Any],
+                 taught: dict[str, Any] | None = None) -> None:
+        """``taught``: the shared trajectory the program was given (``hil.lfd.shared``)."""
         self.path = path
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             self._file: IO[bytes] = path.open("wb", buffering=0)
         except OSError as exc:
             raise UserError(f"{path}: cannot write the journal: {exc.strerror or exc}") from None
-        self._write({"format": FORMAT, "profile_path": str(profile_path), "profile": document})
+        header = {"format": FORMAT, "profile_path": str(profile_path), "profile": document}
+        if taught is not None:
+            header["taught"] = taught
+        self._write(header)
         self.seq = 0
         self.lost = 0
         self.error: str | None = None

@@ -29,6 +29,7 @@ from hil.errors import UserError
 from hil.image import InputImage
 from hil.journal import JournalDamaged, read
 from hil.lfd import Program
+from hil.lfd.shared import SharedTrajectoryError, taught_from
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,7 +51,13 @@ def run(args: argparse.Namespace) -> int:
         profile = profile_mod.from_document(Path(where), document, core_only=True)
     except UserError as exc:
         raise UserError(f"{path}: the profile in the header: {exc}") from None
-    program = Program(profile)
+    taught = None
+    if "taught" in header:
+        try:
+            taught = taught_from(header["taught"], profile.lfd.names, profile.axes)
+        except SharedTrajectoryError as exc:
+            raise UserError(f"{path}: line 1: the taught trajectory: {exc}") from None
+    program = Program(profile, taught)
     cycles = 0
     last: dict[str, Any] | None = None
     try:

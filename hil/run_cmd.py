@@ -28,6 +28,8 @@ from hil.device import DeviceConfigurationError
 from hil.errors import UserError
 from hil.journal import Journal
 from hil.lfd import Phase, Program
+from hil.lfd.shared import SharedTrajectoryError, taught_from
+from hil.lfd.shared import key as shared_key
 from hil.offcycle import Printer
 from hil.plugins import Opened, Started
 from hil.profile import Profile
@@ -51,6 +53,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder for the journal, summary and plots (out/run)")
     parser.add_argument("--timeout", type=seconds, default=300.0,
                         help="end the run after this many seconds of run time (300)")
+    parser.add_argument("--imitate-from", metavar="STATION",
+                        help="imitate what STATION learned (its shared trajectory, from the "
+                             "Zenoh network): HOME, then IMITATE, no demonstration")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -176,14 +181,18 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
             device.activate()
         except DeviceConfigurationError as exc:
             raise UserError(f"{profile.path}: {exc}") from None
-        program = Program(profile)
         inbox = Inbox(profile.axes)
         runtime_ref: dict[str, Runtime] = {}
         if profile.telemetry.enabled:
             telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
                                   lambda: runtime_ref["rt"].status if "rt" in runtime_ref
-                                  else {}, inbox, profile_mod.schema())
-        journal = Journal(out / "journal.jsonl", profile.path, profile.document)
+                                  else {}, inbox, profile_mod.schema(), profile.path.parent)
+        shared = None
+        if args.imitate_from:
+            shared = fetch_taught(telemetry, profile, args.imitate_from)
+        program = Program(profile, None if shared is None else
+                          taught_from(shared, profile.lfd.names, profile.axes))
+        journal = Journal(out / "journal.jsonl", profile.path, profile.document, shared)
         runtime = Runtime(program, device, opened.clock or RealClock(profile.cycle.spin_s),
                           journal=journal, telemetry=telemetry, inbox=inbox, progress=say,
                           injection=injection)
@@ -195,6 +204,8 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
         if telemetry is not None:
             endpoints = ", ".join(telemetry.endpoints or profile.telemetry.connect)
             say(f"telemetry: hil/{profile.station}/** ({profile.telemetry.mode} on {endpoints})")
+            if telemetry.insecure is not None:
+                print(f"hil run: warning: {telemetry.insecure}", file=sys.stderr, flush=True)
         try:
             stats = runtime.run(args.timeout)
         finally:
@@ -217,6 +228,31 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
     return outcome(runtime, program, args.timeout, out)
 
 
+SHARED_TIMEOUT_S = 5.0
+
+
+def fetch_taught(telemetry: Telemetry | None, profile: Profile, station: str) -> dict[str, Any]:
+    """The shared trajectory of ``station`` that this profile imitates (checked by the
+    caller); a user's error when it is not there."""
+    x_cell, y_cell = profile.lfd.trajectory
+    selector = f"hil/{station}/{shared_key(x_cell, y_cell)}"
+    where = f"--imitate-from {station}: {selector}"
+    if telemetry is None:
+        raise UserError(f"{where}: needs telemetry (telemetry.enabled = true)")
+    for reply in telemetry.session.get(selector, timeout=SHARED_TIMEOUT_S):
+        if reply.ok is None:
+            continue
+        try:
+            payload = json.loads(reply.ok.payload.to_bytes())
+            taught_from(payload, profile.lfd.names, profile.axes)
+        except (ValueError, SharedTrajectoryError) as exc:
+            raise UserError(f"{where}: {exc}") from None
+        assert isinstance(payload, dict)
+        return payload
+    raise UserError(f"{where}: no answer within {SHARED_TIMEOUT_S:g} s (is a router with "
+                    "--data on the network, and did the station learn?)")
+
+
 def report(args: argparse.Namespace, out: Path, program: Program, runtime: Runtime,
            stats: dict[str, float], telemetry: Telemetry | None, say: Printer) -> None:
     """The summary: published, written to ``summary.json``, printed, and the reports drawn."""
@@ -227,6 +263,8 @@ def report(args: argparse.Namespace, out: Path, program: Program, runtime: Runti
         summary["telemetry"] = {"published": telemetry.published, "dropped": telemetry.dropped,
                                 "endpoints": telemetry.endpoints}
         telemetry.publish("summary", json.loads(json.dumps(summary)))
+        for key, payload in program.shared(program.profile.station).items():
+            telemetry.share(key, payload)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print_summary(summary, say)
     if not args.no_plots and program.learning.history["x"] and runtime.crashed is None:

@@ -186,8 +186,11 @@ class Runtime:
                 record = {"slot": slot, "t": start, "in": inputs.to_json(),
                           "cmd": [c.text for c in batch.commands], "out": outputs.to_json(),
                           "state": self.program.snapshot()}
+                if batch.commands:
+                    record["by"] = batch.senders
                 if batch.rejected:
                     record["rejected"] = [r.why for r in batch.rejected]
+                    record["rejected_by"] = [r.sender for r in batch.rejected]
                 self.journal.append(record)
             self._stage("publish", slot)
             self._report(slot, inputs, outputs)
@@ -210,12 +213,17 @@ class Runtime:
 
     def _take_commands(self, slot: int) -> Batch:
         batch = self.inbox.take() if self.inbox is not None else Batch([], [], 0)
+        accepted = zip(batch.commands, batch.senders, strict=True)
+        for command, sender in list(accepted)[:MAX_REJECTION_EVENTS]:
+            self.event(slot, f"command from {sender}: {command.text}")
         if self.pending:
             batch.commands[:0] = self.pending
+            batch.senders[:0] = ["the runtime"] * len(self.pending)
             self.pending = []
         self.rejected += len(batch.rejected)
         for r in batch.rejected[:MAX_REJECTION_EVENTS]:
-            self.event(slot, f"command rejected: {r.why}")
+            self.event(slot, f"command rejected: {r.why}" + (f" (from {r.sender})" if r.sender
+                                                              else ""))
         if len(batch.rejected) > MAX_REJECTION_EVENTS:
             self.event(slot, f"and {len(batch.rejected) - MAX_REJECTION_EVENTS} more commands "
                              f"rejected in this cycle")
@@ -303,6 +311,8 @@ class Runtime:
             report["telemetry_dropped"] = self.telemetry.dropped
             report["telemetry_published"] = self.telemetry.published
             report["telemetry_events_lost"] = self.telemetry.events_lost
+            if self.telemetry.insecure is not None:
+                report["insecure"] = self.telemetry.insecure
         if self.journal is not None:
             report["journal_lost"] = self.journal.dropped
             report["journal_error"] = self.journal.error

@@ -10,7 +10,10 @@ Key space (every sample is a JSON object with ``seq``, a counter per key, and ``
 - ``hil/<station>/profile``  queryable: the station's profile (JSON); ``.../profile/schema``
   its JSON schema
 - ``hil/<station>/status``   queryable: phase, fault, cycle statistics now
-- ``hil/<station>/command``  subscribed: payloads go to a ``hil.commands.Inbox``
+- ``hil/<station>/command``  subscribed: payloads go to a ``hil.commands.Inbox``;
+  ``.../command/<user>`` too, the key telling who sent it (``hil.access``)
+- ``hil/<station>/trajectory/<x cell>-<y cell>``  the learned transition states of each pair
+  of cells, once learned (a router with ``--data`` keeps them for other stations)
 
 The cycle only queues (``publish``); a thread encodes and puts while the cycle sleeps
 (``hil.offcycle``). A full queue drops the sample and counts it; the count goes out with the
@@ -23,6 +26,9 @@ router it is connected to and waits for the answer. A router handles the message
 in order, so the answer proves that the router has taken every sample put before it, and
 handed it to its subscribers, before this process goes away.
 
+Authentication, TLS and access control come from ``[telemetry.auth]`` and ``[telemetry.tls]``
+(``hil.access``).
+
 By default the session is an embedded router listening on 127.0.0.1 (port from the OS), with
 multicast scouting off; a profile or ``--connect`` can point it at an existing router instead.
 """
@@ -33,10 +39,12 @@ import json
 import threading
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import zenoh
 
+from hil import access
 from hil.commands import MAX_COMMAND_BYTES, Inbox
 from hil.errors import UserError
 from hil.offcycle import OffCycleWorker
@@ -78,13 +86,14 @@ def open_session(config: zenoh.Config, what: str) -> zenoh.Session:
         raise UserError(f"{what}: Zenoh refused the session: {exc}") from None
 
 
-def offer(inbox: Inbox, payload: zenoh.ZBytes) -> None:
+def offer(inbox: Inbox, payload: zenoh.ZBytes, sender: str) -> None:
     """A command's payload to the inbox; one too long is refused before it is copied."""
     size = len(payload)
     if size > MAX_COMMAND_BYTES:
-        inbox.refuse(f"{size} bytes: longer than the {MAX_COMMAND_BYTES} a command may have")
+        inbox.refuse(f"{size} bytes: longer than the {MAX_COMMAND_BYTES} a command may have",
+                     sender)
     else:
-        inbox.offer(payload.to_bytes())
+        inbox.offer(payload.to_bytes(), sender)
 
 
 def replying(answer: Callable[[], Any]) -> Callable[[zenoh.Query], None]:
@@ -106,7 +115,8 @@ def listening_locators(session: zenoh.Session, mode: str) -> list[str]:
 class Telemetry:
     def __init__(self, config: TelemetryConfig, station: str, profile_json: dict[str, Any],
                  status: Callable[[], dict[str, Any]], inbox: Inbox | None = None,
-                 profile_schema: dict[str, Any] | None = None) -> None:
+                 profile_schema: dict[str, Any] | None = None, base: Path = Path(".")) -> None:
+        """``base``: the profile's folder (files named in ``[telemetry.auth]`` and ``.tls``)."""
         self.config = config
         self.prefix = f"hil/{station}"
         self.published = 0
@@ -122,8 +132,10 @@ class Telemetry:
         self._lock = threading.Lock()
         listen = config.listen if config.mode != "client" else ()
         endpoints = ", ".join([*listen, *config.connect])
-        self.session = open_session(session_config(config.mode, listen, config.connect),
-                                    f"telemetry ({config.mode} on {endpoints})")
+        session = session_config(config.mode, listen, config.connect)
+        access.configure(session, config, base, linking=config.mode == "router"
+                         and bool(config.connect))
+        self.session = open_session(session, f"telemetry ({config.mode} on {endpoints})")
         try:
             self.endpoints = listening_locators(self.session, config.mode) if listen else []
             self._declare(profile_json, profile_schema or {}, status, inbox)
@@ -149,9 +161,27 @@ class Telemetry:
         self._queryables = [self.session.declare_queryable(f"{self.prefix}/{key}",
                                                            replying(answer))
                             for key, answer in answers.items()]
-        self._commands = (self.session.declare_subscriber(
-            f"{self.prefix}/command", lambda s: offer(inbox, s.payload))
-            if inbox is not None else None)
+        authenticated = self.config.auth.checks_peers or self.config.auth.user is not None
+        self._commands = [] if inbox is None else [
+            self.session.declare_subscriber(key, lambda s: offer(
+                inbox, s.payload, access.command_sender(str(s.key_expr), self.prefix,
+                                                        authenticated)))
+            for key in (f"{self.prefix}/{access.COMMAND}", f"{self.prefix}/{access.COMMAND}/*")]
+
+    @property
+    def insecure(self) -> str | None:
+        """The warning for a session anyone on the network may join (``insecure = true``)."""
+        if not self.config.open_to_network:
+            return None
+        return (f"insecure: listening on {', '.join(self.config.exposed)} without "
+                "authentication: anyone on the network may command the station")
+
+    def share(self, key: str, payload: Any) -> None:
+        """Put one lasting sample now, waiting under congestion (off the cycle: after a run,
+        say); confirmed at ``close`` with everything else."""
+        self.session.put(f"{self.prefix}/{key}", json.dumps(payload, separators=(",", ":")),
+                         encoding=zenoh.Encoding.APPLICATION_JSON,
+                         congestion_control=zenoh.CongestionControl.BLOCK)
 
     @property
     def events_lost(self) -> int:
@@ -221,8 +251,8 @@ class Telemetry:
         if self.closed:
             return
         self.closed = True
-        if self._commands is not None:
-            self._commands.undeclare()
+        for subscriber in self._commands:
+            subscriber.undeclare()
         self._worker.close(timeout_s)
         self._confirm_delivery()
         self.session.close()

@@ -1,9 +1,12 @@
 """``hil watch``: subscribe to ``hil/<station>/**`` from another process and show live values.
 
-Connects to the bridge's embedded router (or any router) at ``--connect``. Shows one line per
-event and, at most ``--rate`` times a second, the latest state. ``--json`` prints every sample
-as one JSON line instead (for scripts). Ends after ``--duration`` seconds, ``--count``
-samples, or when the station's summary arrives.
+Connects to the bridge's embedded router (or any router) at ``--connect``, with the
+credentials and TLS of ``--profile`` where the network asks for them (``hil.access``). Shows
+one line per event and, at most ``--rate`` times a second, the latest state of each station;
+on a terminal, with several stations (``--station '*'``), a table of one line per station
+redrawn in place, the last events under it. ``--json`` prints every sample as one JSON line
+instead (for scripts). Ends after ``--duration`` seconds, ``--count`` samples, or when the
+station's summary arrives.
 """
 
 from __future__ import annotations
@@ -11,11 +14,15 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import sys
 import time
+from collections import deque
 from typing import Any
 
 import zenoh
 
+from hil import access
+from hil import profile as profile_mod
 from hil.errors import UserError
 from hil.telemetry import open_session, session_config
 
@@ -34,6 +41,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="one JSON line per sample")
     parser.add_argument("--until-summary", action="store_true",
                         help="stop when the station publishes its summary")
+    add_credentials(parser)
+
+
+def add_credentials(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--profile", help="take this profile's [telemetry.auth] user and "
+                                          "password and its [telemetry.tls]")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a value of that profile, e.g. "
+                             "telemetry.auth.user=\"op\"")
+
+
+def client_session(args: argparse.Namespace) -> zenoh.Session:
+    """A client of the routers at ``--connect``, with ``--profile``'s credentials and TLS."""
+    for e in args.connect:
+        if not e.startswith(profile_mod.ENDPOINT_PROTOCOLS):
+            raise UserError(f"--connect {e!r}: expected PROTOCOL/ADDRESS:PORT")
+    config = session_config("client", [], args.connect)
+    if args.profile:
+        profile = profile_mod.load(profile_mod.find(args.profile),
+                                   [*args.set, "telemetry.listen=[]"])
+        access.configure(config, profile.telemetry, profile.path.parent, accepting=False)
+    elif args.set:
+        raise UserError("--set: only with --profile")
+    return open_session(config, f"--connect {', '.join(args.connect)}")
+
+
+class Table:
+    """One line per station, redrawn in place on a terminal, and the last events under it."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, str] = {}
+        self.events: deque[str] = deque(maxlen=8)
+
+    def draw(self) -> None:
+        lines = [self.rows[k] for k in sorted(self.rows)] + ["", *self.events]
+        sys.stdout.write("\x1b[H\x1b[J" + "\n".join(lines) + "\n")
+        sys.stdout.flush()
 
 
 def state_line(key: str, m: dict[str, Any]) -> str:
@@ -87,18 +131,16 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--duration {args.duration}: must be a number of seconds above 0")
     if not 0 < args.rate < float("inf"):
         raise UserError(f"--rate {args.rate}: must be a number of lines a second above 0")
-    for e in args.connect:
-        if "/" not in e:
-            raise UserError(f"--connect {e!r}: expected PROTOCOL/ADDRESS:PORT")
-    session = open_session(session_config("client", [], args.connect),
-                           f"--connect {', '.join(args.connect)}")
+    session = client_session(args)
+    table = Table() if "*" in args.station and sys.stdout.isatty() and not args.json else None
     stop = {"now": False}
     signal.signal(signal.SIGINT, lambda *_: stop.update(now=True))
     subscriber = session.declare_subscriber(f"hil/{args.station}/**",
                                             zenoh.handlers.FifoChannel(4096))
     end = time.monotonic() + args.duration
     received = 0
-    last_state_line = 0.0
+    last_state_line: dict[str, float] = {}
+    last_draw = 0.0
     try:
         while not stop["now"] and time.monotonic() < end:
             sample = subscriber.try_recv()
@@ -109,11 +151,22 @@ def run(args: argparse.Namespace) -> int:
             key = str(sample.key_expr)
             message = decode(sample.payload.to_bytes())
             kind = key.rsplit("/", 1)[-1]
+            station = key.split("/")[1] if key.count("/") >= 2 else key
+            now = time.monotonic()
             if args.json:
                 print(json.dumps({"key": key, **message}), flush=True)
-            elif kind != "state" or time.monotonic() - last_state_line >= 1.0 / args.rate:
+            elif table is not None:
+                text = line(kind, key, message)
+                if text is not None and kind == "state":
+                    table.rows[station] = text
+                elif text is not None:
+                    table.events.append(text)
+                if now - last_draw >= 1.0 / args.rate:
+                    last_draw = now
+                    table.draw()
+            elif kind != "state" or now - last_state_line.get(station, 0.0) >= 1.0 / args.rate:
                 if kind == "state":
-                    last_state_line = time.monotonic()
+                    last_state_line[station] = now
                 text = line(kind, key, message)
                 if text is not None:
                     print(text, flush=True)

@@ -142,7 +142,7 @@ def test_bench_can_json_has_the_documented_keys():
 @pytest.mark.parametrize(("args", "needle"), [
     (["run", "--virtual", "--profile", "{bad_profile}"], "not UTF-8 text (byte 8: ff fe"),
     (["run", "--virtual", "--out", "{a_file}"], "--out {a_file}: not a folder"),
-    (["run", "--virtual", "--listen", "tcp/999.0.0.1:1"], "Zenoh refused the session"),
+    (["run", "--virtual", "--listen", "tcp/127.0.0.1:99999"], "Zenoh refused the session"),
     (["run", "--virtual", "--set", "cycle.period_ms=fast"], "key cycle.period_ms: expected a number"),
     (["run", "--virtual", "--set", "nonsense"], "override 'nonsense': expected KEY.PATH=VALUE"),
     (["replay", "{a_file}"], "is not an 'ipan-hil journal 2' header"),

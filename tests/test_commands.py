@@ -114,3 +114,15 @@ def test_offers_from_many_threads_are_all_accounted_for():
         commands += len(b.commands)
         rejected += len(b.rejected)
     assert (commands, rejected, inbox.received) == (1000, 1000, 2000)
+
+
+def test_each_command_keeps_who_sent_it_and_a_latched_stop_too():
+    inbox = Inbox({"x": 700.0, "y": 500.0})
+    inbox.offer(b"resume", "op")
+    inbox.offer(b"target x=1e9", "view")
+    inbox.offer(b"stop", "chief")
+    inbox.offer(b"target y=20", "op2")
+    batch = inbox.take()
+    assert [c.text for c in batch.commands] == ["stop", "resume", "target y=20.0"]
+    assert batch.senders == ["chief", "op", "op2"]
+    assert [r.sender for r in batch.rejected] == ["view"]

@@ -96,4 +96,4 @@ def test_an_unknown_device_is_named_with_the_registered_ones(tmp_path):
     r = subprocess.run([*HIL, "run", "--out", str(tmp_path), "--set", 'station.device="opcua"'],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
-    assert "key station.device: 'opcua' is not a registered one (can, modbus, sim)" in r.stderr
+    assert "key station.device: 'opcua' is not a registered one (can, modbus, sim, sim-rt)" in r.stderr

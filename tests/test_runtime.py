@@ -76,7 +76,7 @@ def test_rejected_commands_are_events_and_the_run_completes():
             sent["done"] = True
             for payload in (b"target x=abc", b"target x=800", b"target y=-1", b"",
                             bytes(range(256)) * 40):
-                inbox.offer(payload)
+                inbox.offer(payload, "rogue")
 
     lines = []
     rt, _, _ = run_with(overrides=['lfd.imitation="closed_loop"'], inbox=inbox, hook=hook,
@@ -85,12 +85,12 @@ def test_rejected_commands_are_events_and_the_run_completes():
     assert rt.rejected == 5
     rejected = [line.split("] ", 1)[1] for line in lines if "command rejected" in line]
     assert rejected == [
-        "command rejected: 'target x=abc': 'abc' is not a number of mm",
-        "command rejected: 'target x=800': x 800 mm is outside 0..700 mm",
-        "command rejected: 'target y=-1': y -1 mm is outside 0..500 mm",
-        "command rejected: an empty command",
+        "command rejected: 'target x=abc': 'abc' is not a number of mm (from rogue)",
+        "command rejected: 'target x=800': x 800 mm is outside 0..700 mm (from rogue)",
+        "command rejected: 'target y=-1': y -1 mm is outside 0..500 mm (from rogue)",
+        "command rejected: an empty command (from rogue)",
         "command rejected: 10240 bytes starting 00 01 02 03 04 05 06 07: longer than the 256 a "
-        "command may have"]
+        "command may have (from rogue)"]
 
 
 def test_a_stop_stops_even_behind_a_burst():

@@ -6,13 +6,15 @@ import argparse
 import importlib
 
 BENCHES = {"cells": "hil_tools.bench_cells", "cycle": "hil_tools.bench_cycle",
-           "can": "hil_tools.bench_can"}
+           "can": "hil_tools.bench_can", "fleet": "hil_tools.bench_fleet"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("which", choices=sorted(BENCHES), help="what to measure")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (for smoke tests)")
+    parser.add_argument("--stations", type=int, default=8,
+                        help="fleet: how many stations at once (8)")
 
 
 def run(args: argparse.Namespace) -> int:

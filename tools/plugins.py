@@ -83,6 +83,16 @@ SIM = DevicePlugin("sim", "the emulated station in process, in virtual time",
                    STATION_TABLES, open_sim, emulated=True)
 
 
+def open_sim_rt(profile: Profile) -> Opened:
+    from hil_tools.station.in_process import RealTimeSimDevice
+
+    return Opened(RealTimeSimDevice(profile), "in-process plant, real time")
+
+
+SIM_RT = DevicePlugin("sim-rt", "the emulated station in process, on the real clock",
+                      STATION_TABLES, open_sim_rt, emulated=True)
+
+
 # --- behind Modbus/TCP --------------------------------------------------------------------
 
 

@@ -82,9 +82,12 @@ def one_round(number: int, args: argparse.Namespace) -> dict[str, Any]:
     with contextlib.redirect_stdout(captured), contextlib.redirect_stderr(captured):
         status = main(argv)
     text = captured.getvalue()
+    (args.out / f"round-{number}" / "output.txt").write_text(text)
+    device_faults = re.findall(r"\] device fault: ([^;\n]*)", text)
     return {"round": number, "status": status, "seconds": time.monotonic() - t0,
             "faults": len(re.findall(r"phase FAULT", text)),
-            "device_faults": len(re.findall(r"\] device fault: ", text)),
+            "device_faults": len(device_faults),
+            "device_fault_reasons": sorted(set(device_faults)),
             "overruns": int(m.group(1)) if (m := re.search(r"overruns (\d+)", text)) else None}
 
 
@@ -102,7 +105,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"round {r['round']}: exit {r['status']} in {r['seconds']:.0f} s, false faults "
               f"{r['faults']} (device faults {r['device_faults']}), fds {r['open_fds']}, "
               f"threads {r['python_threads']}/{r['kernel_threads']}, children "
-              f"{r['child_processes']}, RSS {r['rss_kb']} kB", flush=True)
+              f"{r['child_processes']}, RSS {r['rss_kb']} kB"
+              + (f"; device faults: {'; '.join(r['device_fault_reasons'])}"
+                 if r["device_fault_reasons"] else ""), flush=True)
     final = resources()
     failed = [r["round"] for r in rounds if r["status"] != 0]
     report = {

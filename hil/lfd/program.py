@@ -17,6 +17,7 @@ from hil.lfd.imitation import Imitation
 from hil.lfd.learning import Learning
 from hil.lfd.plan import PhasePlan, process
 from hil.lfd.sensors import Sensors
+from hil.lfd.shared import Taught, payloads
 from hil.lfd.steps import Failed, Handler, Log, Next, Outcome, Tick
 from hil.lfd.supervisor import Supervisor
 from hil.lfd.targets import ClosedLoop, Replay, TargetStrategy
@@ -26,17 +27,26 @@ from hil.profile import Profile
 
 
 class Program:
-    def __init__(self, profile: Profile) -> None:
+    def __init__(self, profile: Profile, taught: Taught | None = None) -> None:
+        """``taught``: cascades learned on another station (``hil.lfd.shared``): no
+        demonstration, HOME then IMITATE."""
         self.profile = profile
         self.cfg = cfg = profile.lfd
         self.period = period = profile.cycle.period_s
         self.lengths = dict(profile.axes)
         self.log = Log()
-        self.plan = PhasePlan(process(cfg.demonstration), self.log)
+        self.taught = taught
+        self.plan = PhasePlan(process(cfg.demonstration) if taught is None
+                              else [Phase.HOME, Phase.IMITATE, Phase.DONE], self.log)
         self.supervisor = Supervisor(self.plan, self.log, period,
                                      profile.cycle.io_fault_after_s)
         self.sensors = Sensors(self.lengths, period, max(1, round(cfg.settle_s / period)))
         self.learning = Learning(cfg, self.sensors, self.log)
+        if taught is not None:
+            self.learning.history = {a: [list(r) for r in taught.history[a]] for a in AXES}
+            self.learning.patterns = {a: list(taught.patterns[a]) for a in AXES}
+            for a in AXES:
+                self.learning.cascades[a].outputs = list(taught.history[a][-1])
         self.teleoperation = Teleoperation(cfg, self.sensors, self.learning, self.log)
         self.simulation = Simulation(cfg, self.learning, self.log)
         self.homing = Homing(self.sensors, period, cfg.home_timeout_s)
@@ -102,6 +112,15 @@ class Program:
             self._follow(outcome, slot)
         self.magnet = bits.get(MAGNET, self.magnet)
         return OutputImage(bits, {"heartbeat": slot & 0xFFFF, "lfd_phase": int(self.phase)})
+
+    def shared(self, station: str) -> dict[str, dict[str, Any]]:
+        """What this station learned, for others (``hil.lfd.shared``); nothing before it
+        imitated, or when it was taught by another station."""
+        if self.imitation is None or self.taught is not None:
+            return {}
+        learning = self.learning
+        return payloads(station, learning.names, learning.history, learning.patterns,
+                        self.lengths)
 
     def fail(self, reason: str) -> None:
         """FAULT from outside the program (the runtime caught an exception in a cycle)."""
@@ -191,6 +210,7 @@ class Program:
             "clamped_patterns": learning.clamped_patterns,
             "classes": classify(trajs) if trajs else {},
             "trajectory": list(self.cfg.trajectory),
+            "taught_by": None if self.taught is None else self.taught.station,
             "imitation_mode": self.cfg.imitation,
             "transition_states_mm": self.trajectory_states,
             "imitation": [] if im is None else [r.report() for r in im.results],

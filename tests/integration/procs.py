@@ -63,8 +63,10 @@ def telemetry_endpoint(bridge: Process) -> str:
 class Events:
     """A Zenoh subscriber in the test process: every sample of hil/<station>/**."""
 
-    def __init__(self, endpoint: str, station: str = "*") -> None:
-        self.session = zenoh.open(session_config("client", [], [endpoint]))
+    def __init__(self, endpoint: str, station: str = "*",
+                 config: zenoh.Config | None = None) -> None:
+        """``config``: the client's own (credentials, TLS); a plain client by default."""
+        self.session = zenoh.open(config or session_config("client", [], [endpoint]))
         self.samples: list[tuple[float, str, dict]] = []
         self._lock = threading.Lock()
         self._sub = self.session.declare_subscriber(f"hil/{station}/**", self._on_sample)

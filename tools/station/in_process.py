@@ -8,7 +8,7 @@ mock component (ros2_control's word): a driver for tests and for trying the proc
 
 from __future__ import annotations
 
-from hil_tools.station.plc import Station
+from hil_tools.station.plc import RealTime, Station
 
 from hil.device import Device
 from hil.image import InputImage, OutputImage
@@ -31,6 +31,24 @@ class SimDevice(Device):
             self.station.step()
 
     def _read(self) -> InputImage:
+        return self.station.image()
+
+    def _write(self, outputs: OutputImage) -> None:
+        self.station.write(outputs)
+
+
+class RealTimeSimDevice(Device):
+    """The same station on the wall clock (the ``sim-rt`` device): the plant does the steps
+    due since the last read, as the emulators behind a fieldbus do, and the bridge runs on the
+    real clock. A whole station in one process: many of them fit one machine."""
+
+    def __init__(self, profile: Profile) -> None:
+        super().__init__()
+        self.station = Station(profile)
+        self.clock = RealTime(self.station)
+
+    def _read(self) -> InputImage:
+        self.clock.catch_up()
         return self.station.image()
 
     def _write(self, outputs: OutputImage) -> None:
