@@ -256,7 +256,8 @@ class AuthConfig(Table):
 
     users_file: Text | None = None
     """Zenoh's dictionary (``user:password`` a line) that every session joining this one is
-    checked against; relative to the profile's folder, or absolute."""
+    checked against; relative to the profile's folder (the current folder for a shipped
+    profile), or absolute."""
     operators: list[UserName] = Field(default_factory=list)
     """Users that may command stations (put on ``hil/<station>/command``); every other user
     may only subscribe and query."""
@@ -284,7 +285,8 @@ class AuthConfig(Table):
 
 
 class TlsConfig(Table):
-    """TLS on the ``tls/`` endpoints (files relative to the profile's folder, or absolute)."""
+    """TLS on the ``tls/`` endpoints (files relative to the profile's folder, the current
+    folder for a shipped profile, or absolute)."""
 
     root_ca: Text
     """The certificate authority the other side's certificate must be signed by."""
@@ -418,6 +420,14 @@ class Profile:
             value = self.tables[(table, model)]
             if isinstance(value, Table):
                 _raise_problems(self.path, table, value, self)
+
+    @property
+    def folder(self) -> Path:
+        """Where the relative file names of ``[telemetry.auth]`` and ``.tls`` are looked for:
+        beside the profile, or the current folder for a shipped profile (package data holds
+        no one's keys)."""
+        parent = self.path.parent
+        return Path.cwd() if parent.resolve() == PROFILE_DIR.resolve() else parent
 
     def file(self, name: str) -> Path:
         """A file the profile names: beside the profile, else a shipped one."""

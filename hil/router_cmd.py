@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     if args.profile:
         profile = profile_mod.load(profile_mod.find(args.profile),
                                    [*args.set, f"telemetry.listen={json.dumps(listen)}"])
-        access.configure(config, profile.telemetry, profile.path.parent,
+        access.configure(config, profile.telemetry, profile.folder,
                          linking=bool(args.connect))
     elif args.set:
         raise UserError("--set: only with --profile")

@@ -186,7 +186,7 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
         if profile.telemetry.enabled:
             telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
                                   lambda: runtime_ref["rt"].status if "rt" in runtime_ref
-                                  else {}, inbox, profile_mod.schema(), profile.path.parent)
+                                  else {}, inbox, profile_mod.schema(), profile.folder)
         shared = None
         if args.imitate_from:
             shared = fetch_taught(telemetry, profile, args.imitate_from)

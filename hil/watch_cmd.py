@@ -61,7 +61,7 @@ def client_session(args: argparse.Namespace) -> zenoh.Session:
     if args.profile:
         profile = profile_mod.load(profile_mod.find(args.profile),
                                    [*args.set, "telemetry.listen=[]"])
-        access.configure(config, profile.telemetry, profile.path.parent, accepting=False)
+        access.configure(config, profile.telemetry, profile.folder, accepting=False)
     elif args.set:
         raise UserError("--set: only with --profile")
     return open_session(config, f"--connect {', '.join(args.connect)}")

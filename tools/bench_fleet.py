@@ -119,6 +119,8 @@ def run_stations(names: list[str], endpoint: str, out: Path) -> list[dict[str, A
                             "lateness_p99_us": stats.get("lateness_p99_us"),
                             "skipped_slots": stats.get("skipped_slots"),
                             "cycles": stats.get("cycles")})
+            if not results[-1]["completed"]:
+                results[-1]["said"] = child.lines[-3:]
     finally:
         for child in children:
             child.stop()
@@ -191,6 +193,10 @@ def print_report(r: dict[str, Any]) -> None:
               f"{max(s['lateness_p99_us'] or 0 for s in per):.1f} us, skipped slots "
               f"{_median([s['skipped_slots'] for s in per]):.0f} / "
               f"{max(s['skipped_slots'] or 0 for s in per)}")
+        for s in per:
+            if not s["completed"]:
+                print(f"  {s['station']} did not complete (exit {s['exit']}): "
+                      + " | ".join(s.get("said", [])))
 
 
 def run(args: argparse.Namespace) -> int:

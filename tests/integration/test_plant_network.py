@@ -87,8 +87,19 @@ def test_the_operators_stop_ends_the_run_and_is_journaled_with_its_sender(tmp_pa
     operator = Events(endpoint, "cell2", authed(endpoint, "op", "op-secret"))
     procs.append(operator)
     wait_for(lambda: len(operator.of("state")) > 5, 30, "state samples for the operator")
-    sent = time.monotonic()
-    operator.put("hil/cell2/command/op", "stop")
+    password = tmp_path / "op.password"
+    password.write_text("op-secret\n")
+    as_operator = ["--profile", "gantry-emulated", "--set", 'telemetry.auth.user="op"',
+                   "--set", f'telemetry.auth.password_file="{password}"']
+    typo = subprocess.run([*HIL, "send", "--connect", endpoint, "--station", "cell2",
+                           *as_operator, "stop", "now"], capture_output=True, text=True,
+                          timeout=60)
+    assert typo.returncode == 2 and "unknown command" in typo.stderr, typo.stderr
+    send = subprocess.run([*HIL, "send", "--connect", endpoint, "--station", "cell2",
+                           *as_operator, "stop"], capture_output=True, text=True, timeout=60)
+    sent = time.monotonic()  # hil send returns once the station answered after the put
+    assert send.returncode == 0, send.stderr
+    assert "on hil/cell2/command/op" in send.stdout
     status = bridge.popen.wait(30)
     took = time.monotonic() - sent
     assert took < 2.0, f"the run ended {took:.2f} s after the operator's stop"
@@ -201,3 +212,36 @@ def test_imitate_from_a_station_nobody_knows_is_one_line(tmp_path, procs):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "hil/nobody/trajectory/k21-k14" in lines[0], r.stderr
+
+
+def test_watch_shows_every_station_of_the_network(tmp_path, procs):
+    router = Process(["router", "--listen", "tcp/127.0.0.1:0"], "router")
+    procs.append(router)
+    endpoint = router.wait_for(r"router on (tcp/127\.0\.0\.1:\d+)", 30).group(1)
+    watch = Process(["watch", "--connect", endpoint, "--station", "*", "--rate", "5",
+                     "--duration", "60"], "watch")
+    procs.append(watch)
+    time.sleep(1.0)  # the watcher's subscription reaches the router
+    stations = [Process(["run", "--station", name, "--connect", endpoint, *REAL_TIME_SIM,
+                         *SIMULATED, "--no-plots", "--quiet", "--out", str(tmp_path / name)],
+                        name) for name in ("west", "east")]
+    procs.extend(stations)
+    for station in stations:
+        assert station.popen.wait(150) == 0, "\n".join(station.lines[-10:])
+    for name in ("west", "east"):
+        watch.wait_for(rf"^{name} t=\s*\d+\.\d+s (HOME|UNLEARN|SIMULATE|IMITATE|DONE)", 10)
+        watch.wait_for(rf"^{name} event: phase IMITATE", 10)
+
+
+def test_bench_fleet_reports_what_arrived_from_every_station():
+    r = subprocess.run([*HIL, "bench", "fleet", "--stations", "2", "--json"],
+                       capture_output=True, text=True, timeout=400)
+    figures = json.loads(r.stdout)
+    assert figures["stations"] == 2 and len(figures["runs"]) == 2
+    for run in figures["runs"]:
+        assert run["completed"] == 2, run
+        assert run["events_lost"] == 0 and run["summaries_lost"] == 0
+        assert run["samples_per_s"] > 50  # two stations at 50 state samples a second each
+        assert all(s["cycles"] > 500 for s in run["per_station"])
+    assert figures["state_loss_pct"] < 1.0
+    assert r.returncode == 0, r.stderr
