@@ -4,15 +4,20 @@
 ``--profile`` naming this operator (``telemetry.auth.user``, its password file or variable)
 it authenticates and puts on ``hil/S/command/<user>``, the key only that operator may put on,
 so the bridge journals who sent it (``hil.access``). The command is checked here as the
-bridge will check it (``hil.commands``), so a typo is named at once; whether the station
-accepted it shows in its events (``hil watch``).
+bridge will check it (``hil.commands``), so a typo is named at once. It then waits for the
+station's event about it: ``command from <sender>: ...`` (exit 0) or a rejection (exit 1); none
+within ``ACK_WAIT_S`` (a viewer's command, dropped by the router's access control, or no such
+station): one line, exit 1.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
+
+import zenoh
 
 from hil import access
 from hil import profile as profile_mod
@@ -20,6 +25,8 @@ from hil.commands import CommandError, parse
 from hil.errors import UserError
 from hil.watch_cmd import add_credentials, client_session
 
+ACK_WAIT_S = 3.0
+"""How long the station may take to say it took the command (an event)."""
 ROUTED_WAIT_S = 2.0
 """How long to wait for a router to be linked before putting (a put with none is lost)."""
 
@@ -48,20 +55,38 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"command {exc}") from None
     key = f"hil/{args.station}/{access.COMMAND}" + (f"/{user}" if user else "")
     session = client_session(args)
+    events = session.declare_subscriber(f"hil/{args.station}/event",
+                                        zenoh.handlers.FifoChannel(1024))
     try:
         deadline = time.monotonic() + ROUTED_WAIT_S
         while not list(session.info.routers_zid()) and time.monotonic() < deadline:
             time.sleep(0.05)
         session.put(key, text)
-        # the router handles one link's messages in order: an answer to this query means
-        # the put above went on to the station before this process closes the session
-        phase = next((json.loads(r.ok.payload.to_bytes()).get("phase", "?")
-                      for r in session.get(f"hil/{args.station}/status", timeout=5.0)
-                      if r.ok is not None), None)
-        if phase is None:
-            raise UserError(f"sent {text!r} on {key}, but station {args.station} did not "
-                            "answer: is it on this network?")
-        print(f"sent {text!r} on {key} (station {args.station} was in {phase})")
+        answer = acknowledgement(events, text)
     finally:
         session.close()
-    return 0
+    if answer is None:
+        print(f"hil send: station {args.station} did not acknowledge {text!r} on {key} "
+              f"within {ACK_WAIT_S:g} s: not on this network, or the network dropped it "
+              f"(may {user or 'this session'} command it?)", file=sys.stderr)
+        return 1
+    print(f"{args.station}: {answer}")
+    return 0 if answer.startswith("command from") else 1
+
+
+def acknowledgement(events: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]], text: str) -> str | None:
+    """The station's event about this command (accepted or rejected), if one comes in time."""
+    deadline = time.monotonic() + ACK_WAIT_S
+    while time.monotonic() < deadline:
+        sample = events.try_recv()
+        if sample is None:
+            time.sleep(0.02)
+            continue
+        try:
+            said = str(json.loads(sample.payload.to_bytes()).get("text", ""))
+        except (ValueError, AttributeError):
+            continue
+        if (said.startswith("command from") and said.endswith(f": {text}")) or \
+                (said.startswith("command rejected") and repr(text)[:20] in said):
+            return said
+    return None

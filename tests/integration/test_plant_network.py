@@ -73,6 +73,13 @@ def test_without_credentials_no_session_and_a_viewers_stop_does_nothing(tmp_path
     assert viewer.get("hil/cell1/status")["phase"]  # a viewer may query
     for key in ("hil/cell1/command", "hil/cell1/command/view", "hil/cell1/command/op"):
         viewer.put(key, "stop")
+    password = tmp_path / "view.password"
+    password.write_text("view-secret\n")
+    send = subprocess.run([*HIL, "send", "--connect", endpoint, "--station", "cell1",
+                           "--profile", "gantry-emulated", "--set", 'telemetry.auth.user="view"',
+                           "--set", f'telemetry.auth.password_file="{password}"', "stop"],
+                          capture_output=True, text=True, timeout=60)
+    assert send.returncode == 1 and "did not acknowledge 'stop'" in send.stderr, send.stderr
     status = bridge.popen.wait(150 + MARGIN_S)
     assert status == 0, "\n".join(bridge.lines[-20:])
     _, records = read_journal(tmp_path / "cell1" / "journal.jsonl")
@@ -99,7 +106,7 @@ def test_the_operators_stop_ends_the_run_and_is_journaled_with_its_sender(tmp_pa
                            *as_operator, "stop"], capture_output=True, text=True, timeout=60)
     sent = time.monotonic()  # hil send returns once the station answered after the put
     assert send.returncode == 0, send.stderr
-    assert "on hil/cell2/command/op" in send.stdout
+    assert send.stdout.strip() == "cell2: command from op: stop"
     status = bridge.popen.wait(30)
     took = time.monotonic() - sent
     assert took < 2.0, f"the run ended {took:.2f} s after the operator's stop"
