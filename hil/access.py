@@ -120,11 +120,15 @@ def rules(users: list[str], auth: AuthConfig, routers_by_cn: bool) -> dict[str, 
             "subjects": subjects, "policies": policies}
 
 
-def check_users(users: list[str], auth: AuthConfig, path: Path) -> None:
-    for key in ("operators", "stations"):
-        for name in getattr(auth, key):
-            if name not in users:
-                raise UserError(f"telemetry.auth.{key}: {name!r} is not a user of {path}")
+def check_users(users: list[str], auth: AuthConfig, path: Path, tls: bool) -> None:
+    """Operators are users; a station is a user, or with TLS a router's certificate name."""
+    for name in auth.operators:
+        if name not in users:
+            raise UserError(f"telemetry.auth.operators: {name!r} is not a user of {path}")
+    for name in auth.stations:
+        if name not in users and not tls:
+            raise UserError(f"telemetry.auth.stations: {name!r} is not a user of {path} (nor, "
+                            "without [telemetry.tls], a router's certificate name)")
 
 
 def tls_config(tls: TlsConfig, base: Path) -> dict[str, Any]:
@@ -154,7 +158,7 @@ def configure(config: zenoh.Config, telemetry: TelemetryConfig, base: Path,
     if auth.users_file is not None and accepting:
         users_path = resolve(base, auth.users_file)
         users = read_users(users_path)
-        check_users(users, auth, users_path)
+        check_users(users, auth, users_path, telemetry.tls is not None)
         usrpwd["dictionary_file"] = str(users_path)
         if linking and telemetry.tls is None:
             raise UserError("telemetry.auth with --connect to other routers: a link to a router "

@@ -262,8 +262,9 @@ class AuthConfig(Table):
     """Users that may command stations (put on ``hil/<station>/command``); every other user
     may only subscribe and query."""
     stations: list[UserName] = Field(default_factory=list)
-    """Users that publish and serve station data: bridges joining this router, and routers
-    linking to it."""
+    """Who publishes and serves station data: bridges joining this router and routers linking
+    to it (user names), and, with TLS, the routers this one links to (their certificates'
+    common names)."""
     user: UserName | None = None
     """This session's own user name, for joining a router that checks credentials."""
     password_file: Text | None = None

@@ -72,7 +72,10 @@ class Events:
         self._sub = self.session.declare_subscriber(f"hil/{station}/**", self._on_sample)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
-        message = json.loads(sample.payload.to_string())
+        try:
+            message = json.loads(sample.payload.to_bytes())
+        except ValueError:  # a command the test put itself (any bytes)
+            return
         with self._lock:
             self.samples.append((time.perf_counter(), str(sample.key_expr), message))
 

@@ -252,3 +252,49 @@ def test_bench_fleet_reports_what_arrived_from_every_station():
         assert all(s["cycles"] > 500 for s in run["per_station"])
     assert figures["state_loss_pct"] < 1.0
     assert r.returncode == 0, r.stderr
+
+
+def test_linked_routers_with_access_control_carry_a_station_to_a_far_viewer(tmp_path, procs):
+    """Router B links to router A over TLS, logging in as a station of A's; B names A by its
+    certificate. A bridge on A (logged in as a station), a viewer on B: the viewer gets the
+    bridge's state samples and may query its status across both routers."""
+    ca = Authority(tmp_path, "plant-ca")
+    users = tmp_path / "users.txt"
+    users.write_text("router-b:b-secret\nbridge:bridge-secret\nview:view-secret\n")
+    for name, secret in (("b", "b-secret"), ("bridge", "bridge-secret")):
+        (tmp_path / f"{name}.password").write_text(secret + "\n")
+
+    def router(name, stations, *extra):
+        issued = ca.issue(name)
+        return Process(["router", "--listen", "tls/127.0.0.1:0", "--profile", "gantry-emulated",
+                        "--set", f'telemetry.auth.users_file="{users}"',
+                        "--set", f"telemetry.auth.stations={json.dumps(stations)}",
+                        "--set", f'telemetry.tls.root_ca="{ca.path}"',
+                        "--set", f'telemetry.tls.certificate="{issued.certificate}"',
+                        "--set", f'telemetry.tls.private_key="{issued.private_key}"', *extra],
+                       name)
+
+    a = router("router-a", ["router-b", "bridge"])
+    procs.append(a)
+    at_a = a.wait_for(r"router on (tls/127\.0\.0\.1:\d+)", 30).group(1)
+    b = router("router-b", ["router-a"], "--connect", at_a, "--set",
+               'telemetry.auth.user="router-b"', "--set",
+               f'telemetry.auth.password_file="{tmp_path / "b.password"}"')
+    procs.append(b)
+    at_b = b.wait_for(r"router on (tls/127\.0\.0\.1:\d+)", 30).group(1)
+    config = tls_session(at_b, ca.path)
+    config.insert_json5("transport/auth/usrpwd",
+                        json.dumps({"user": "view", "password": "view-secret"}))
+    viewer = Events(at_b, "far", config)
+    procs.append(viewer)
+    time.sleep(1.0)
+    bridge = Process(["run", "--station", "far", "--connect", at_a, *REAL_TIME_SIM, *SIMULATED,
+                      "--set", 'telemetry.auth.user="bridge"',
+                      "--set", f'telemetry.auth.password_file="{tmp_path / "bridge.password"}"',
+                      "--set", f'telemetry.tls.root_ca="{ca.path}"',
+                      "--no-plots", "--quiet", "--out", str(tmp_path / "far")], "bridge")
+    procs.append(bridge)
+    wait_for(lambda: len(viewer.of("state")) > 5, 30, "state samples across both routers")
+    assert viewer.get("hil/far/status")["phase"]
+    assert bridge.popen.wait(150) == 0, "\n".join(bridge.lines[-10:])
+    wait_for(lambda: viewer.of("summary"), 10, "the summary across both routers")

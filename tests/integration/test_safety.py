@@ -156,10 +156,10 @@ def test_bad_remote_commands_during_closed_loop_imitation_are_rejected(tmp_path,
     assert "Traceback" not in output
     texts = [m["text"] for m in events.of("event") if m["text"].startswith("command rejected")]
     assert texts[:4] == [
-        "command rejected: 'target x=abc': 'abc' is not a number of mm",
-        "command rejected: 'target x=800': x 800 mm is outside 0..700 mm",
-        "command rejected: 'target y=-1': y -1 mm is outside 0..500 mm",
-        "command rejected: an empty command"]
+        "command rejected: 'target x=abc': 'abc' is not a number of mm (from anyone)",
+        "command rejected: 'target x=800': x 800 mm is outside 0..700 mm (from anyone)",
+        "command rejected: 'target y=-1': y -1 mm is outside 0..500 mm (from anyone)",
+        "command rejected: an empty command (from anyone)"]
     assert texts[4].startswith("command rejected: 10240 bytes")
     assert len(texts) == 5
 
