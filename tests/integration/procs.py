@@ -50,6 +50,16 @@ class Process(Child):
         return super().stop(kill=kill)
 
 
+def wait_until(predicate, timeout: float, what: str) -> None:
+    """Poll ``predicate`` (bounded by ``timeout``); an AssertionError naming ``what``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"{what}: not within {timeout} s")
+
+
 def start_emulator(*args: str, port: int = 0) -> tuple[Process, int]:
     p = Process(["emulate", "s7", "--port", str(port), *args], "emulator")
     m = p.wait_for(r"listening on 127\.0\.0\.1:(\d+)", 30)

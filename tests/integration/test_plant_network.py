@@ -13,7 +13,15 @@ import zenoh
 
 from hil.telemetry import session_config
 from integration.certs import Authority
-from integration.procs import HIL, MARGIN_S, Events, Process, read_journal, telemetry_endpoint
+from integration.procs import (
+    HIL,
+    MARGIN_S,
+    Events,
+    Process,
+    read_journal,
+    telemetry_endpoint,
+    wait_until,
+)
 
 REAL_TIME_SIM = ["--set", 'station.device="sim-rt"']
 SIMULATED = ["--set", 'lfd.demonstration="simulation"']
@@ -51,13 +59,6 @@ def auth_bridge(tmp_path, name, *extra):
                     "--set", 'telemetry.auth.operators=["op"]', *extra], name)
 
 
-def wait_for(predicate, timeout, what):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.02)
-    raise AssertionError(f"{what} within {timeout} s")
 
 
 def test_without_credentials_no_session_and_a_viewers_stop_does_nothing(tmp_path, procs):
@@ -69,7 +70,7 @@ def test_without_credentials_no_session_and_a_viewers_stop_does_nothing(tmp_path
     assert refused(authed(endpoint, "nobody", "view-secret"))
     viewer = Events(endpoint, "cell1", authed(endpoint, "view", "view-secret"))
     procs.append(viewer)
-    wait_for(lambda: len(viewer.of("state")) > 5, 30, "state samples for the viewer")
+    wait_until(lambda: len(viewer.of("state")) > 5, 30, "state samples for the viewer")
     assert viewer.get("hil/cell1/status")["phase"]  # a viewer may query
     for key in ("hil/cell1/command", "hil/cell1/command/view", "hil/cell1/command/op"):
         viewer.put(key, "stop")
@@ -93,7 +94,7 @@ def test_the_operators_stop_ends_the_run_and_is_journaled_with_its_sender(tmp_pa
     endpoint = telemetry_endpoint(bridge)
     operator = Events(endpoint, "cell2", authed(endpoint, "op", "op-secret"))
     procs.append(operator)
-    wait_for(lambda: len(operator.of("state")) > 5, 30, "state samples for the operator")
+    wait_until(lambda: len(operator.of("state")) > 5, 30, "state samples for the operator")
     password = tmp_path / "op.password"
     password.write_text("op-secret\n")
     as_operator = ["--profile", "gantry-emulated", "--set", 'telemetry.auth.user="op"',
@@ -294,7 +295,7 @@ def test_linked_routers_with_access_control_carry_a_station_to_a_far_viewer(tmp_
                       "--set", f'telemetry.tls.root_ca="{ca.path}"',
                       "--no-plots", "--quiet", "--out", str(tmp_path / "far")], "bridge")
     procs.append(bridge)
-    wait_for(lambda: len(viewer.of("state")) > 5, 30, "state samples across both routers")
+    wait_until(lambda: len(viewer.of("state")) > 5, 30, "state samples across both routers")
     assert viewer.get("hil/far/status")["phase"]
     assert bridge.popen.wait(150) == 0, "\n".join(bridge.lines[-10:])
-    wait_for(lambda: viewer.of("summary"), 10, "the summary across both routers")
+    wait_until(lambda: viewer.of("summary"), 10, "the summary across both routers")

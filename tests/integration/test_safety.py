@@ -25,6 +25,7 @@ from integration.procs import (
     Process,
     start_emulator,
     telemetry_endpoint,
+    wait_until,
 )
 
 P = profile.load()
@@ -48,13 +49,6 @@ def holding(client, name):
     return client.read_holding_registers(0, count=10, device_id=1).registers[HOLDING[name]]
 
 
-def wait_for(predicate, timeout, what):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"{what}: not within {timeout} s")
 
 
 class Killed:
@@ -88,7 +82,7 @@ def test_a_stop_during_imitation_keeps_the_carried_workpiece(tmp_path, procs, si
     client = ModbusTcpClient("127.0.0.1", port=port, timeout=2)
     client.connect()
     procs.append(client)
-    wait_for(lambda: holding(client, "workpiece_held") == 1, 90, "the workpiece picked")
+    wait_until(lambda: holding(client, "workpiece_held") == 1, 90, "the workpiece picked")
     time.sleep(0.5)  # carrying it now
     bridge.signal(sig)
     assert bridge.wait(30) == status, "\n".join(bridge.lines[-10:])
@@ -115,7 +109,7 @@ def test_sigterm_of_a_default_run_leaves_no_child_behind(tmp_path, procs):
     time.sleep(1.0)
     bridge.signal(signal.SIGTERM)
     assert bridge.wait(30) == 143
-    wait_for(lambda: not alive(pid), 10, "the emulator gone")
+    wait_until(lambda: not alive(pid), 10, "the emulator gone")
 
 
 def test_kill_9_of_the_bridge_takes_its_emulator_along_and_the_journal_replays(tmp_path,
@@ -130,7 +124,7 @@ def test_kill_9_of_the_bridge_takes_its_emulator_along_and_the_journal_replays(t
     last_state = events.of("state")[-1]["slot"]
     bridge.signal(signal.SIGKILL)
     bridge.wait(10)
-    wait_for(lambda: not alive(pid), 10, "the emulator gone with its parent")
+    wait_until(lambda: not alive(pid), 10, "the emulator gone with its parent")
     lines = (tmp_path / "journal.jsonl").read_bytes().split(b"\n")
     records = [json.loads(x) for x in lines[1:] if x.endswith(b"}")]
     # at most a few cycles lost: the journal is written record by record off the cycle
