@@ -18,7 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hil import fault_injection, plugins
+from hil import fault_injection, plugins, strokes_csv
 from hil import profile as profile_mod
 from hil.children import StartCancelled
 from hil.commands import Inbox
@@ -266,6 +266,7 @@ def report(args: argparse.Namespace, out: Path, program: Program, runtime: Runti
         for key, payload in program.shared(program.profile.station).items():
             telemetry.share(key, payload)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    strokes_csv.write(out / "strokes.csv", program.teleoperation.strokes, program.cfg.cells)
     print_summary(summary, say)
     if not args.no_plots and program.learning.history["x"] and runtime.crashed is None:
         for path in plugins.draw_reports(out, program, summary):

@@ -205,3 +205,39 @@ def test_replay_of_a_header_without_a_profile_is_one_line(tmp_path):
     r = hil("replay", str(path), timeout=60)
     assert r.returncode == 2 and "the header holds no profile" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_strokes_csv_is_table_5_and_its_cells_follow_eq8(tmp_path):
+    """After a teleoperated run: one row per stroke learned, and every cell column is Eq. (8)
+    (in rationals, tests/lfd_helpers.eq8_history) applied to the pattern column, from the
+    unlearned state the summary gives."""
+    from lfd_helpers import eq8_history
+
+    r = hil("run", "--virtual", "--no-plots", "--quiet", "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    with (tmp_path / "strokes.csv").open() as f:
+        table = list(csv.DictReader(f))
+    assert list(table[0]) == ["axis", "stroke", "reading_mm", "pattern_raw", "pattern",
+                              "cell1", "cell2", "cell3", "cell4"]
+    assert len(table) == len(summary["strokes"]) > 0
+    for axis in ("x", "y"):
+        rows = [row for row in table if row["axis"] == axis]
+        assert [int(row["stroke"]) for row in rows] == list(range(1, len(rows) + 1))
+        for row in rows:  # the clamp: the pattern is the raw pattern within [0, 1]
+            assert float(row["pattern"]) == min(1.0, max(0.0, float(row["pattern_raw"])))
+        expected = eq8_history(summary["history"][axis][0], [row["pattern"] for row in rows])
+        for row, want in zip(rows, expected[1:], strict=True):
+            got = [float(row[f"cell{i}"]) for i in range(1, 5)]
+            assert got == pytest.approx([float(v) for v in want], abs=1e-12)
+
+
+def test_a_missed_pick_ends_the_run_with_exit_1_naming_it(tmp_path):
+    """The test bench puts the workpiece at (100, 50) mm; the program picks at the origin."""
+    r = hil("run", "--virtual", "--no-plots", "--quiet", "--timeout", "120", "--out",
+            str(tmp_path), "--set", "plant.workpiece_start_mm=[100.0, 50.0]")
+    assert r.returncode == 1
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "ended in HOLD: missed pick" in lines[0], r.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["put_down"] is False and summary["imitation"] == []

@@ -1,5 +1,6 @@
 """The learning-from-demonstration program against the in-process station, in virtual time."""
 
+import itertools
 import math
 
 import pytest
@@ -208,7 +209,8 @@ def test_a_magnet_the_program_never_commanded_is_left_out_of_its_outputs():
 
 
 @pytest.mark.parametrize(("mode", "answer"), [
-    ("replay", "target x=520.0: ignored: replay follows the stored states"),
+    ("replay", "command rejected: target x=520.0: replay follows the stored states (a new "
+               "goal needs lfd.imitation = \"closed_loop\")"),
     ("closed_loop", "new x target 520 mm")])
 def test_a_target_says_what_became_of_it(mode, answer):
     sent = {}
@@ -221,3 +223,71 @@ def test_a_target_says_what_became_of_it(mode, answer):
     program, *_ = run_virtual(['lfd.demonstration="simulation"', f'lfd.imitation="{mode}"'],
                               hook=hook)
     assert answer in [t for _, t in program.events]
+
+
+def in_workspace(targets, p=None):
+    lengths = (p or profile.load()).axes
+    return all(0 <= x <= lengths["x"] and 0 <= y <= lengths["y"] for x, y in targets)
+
+
+def worst_axis_errors(summary):
+    return [max(map(abs, r["workpiece_error_mm"])) for r in summary["imitation"]]
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_the_closed_loop_passes_every_learned_state_and_ends_at_the_learned_end(seed):
+    """Undisturbed, the closed loop's states are the learned ones (its targets are one step of
+    Eq. (8) from where the axes are), within the bound replay has, and it puts the workpiece
+    down at the learned end state, not at the last demonstrated pattern."""
+    p = profile.load()
+    program, _, _, _ = run_virtual(['lfd.imitation="closed_loop"', f"plant.seed={seed}"])
+    s = program.summary()
+    assert program.completed
+    bound = workpiece_bound_mm(p)
+    states = s["transition_states_mm"]
+    assert [r["n"] for r in s["imitation"]] == list(range(1, len(states)))
+    for r, learned in zip(s["imitation"], states[1:], strict=True):
+        assert max(abs(a - b) for a, b in zip(r["target_mm"], learned, strict=True)) <= bound
+    assert max(worst_axis_errors(s)) <= bound
+    wx, wy = s["workpiece_mm"]
+    assert max(abs(wx - states[-1][0]), abs(wy - states[-1][1])) <= bound
+    assert in_workspace(program.imitation.targets, p)
+    # time as well as space: states follow each other, and the path is sampled while carried
+    times = [(r["start_s"], r["end_s"]) for r in s["imitation"]]
+    assert all(a < b for a, b in times) and all(b1 <= a2 for (_, b1), (a2, _) in
+                                                itertools.pairwise(times))
+    path_times = [t for t, _, _ in s["path_mm"]]
+    assert path_times[0] <= times[0][0] + 0.1 and path_times[-1] >= times[-1][1] - 0.1
+    assert all(b - a == pytest.approx(0.05, abs=1e-6) for a, b in
+               itertools.pairwise(path_times))
+
+
+def test_a_push_from_the_profile_moves_the_carriage_and_the_closed_loop_stays_inside():
+    """``[[plant.push]]`` in the middle of the imitation moves the carried workpiece by 60 mm
+    in Y (seen on its sampled path), and the closed loop still ends within the bound, every
+    target inside the workspace."""
+    p = profile.load()
+    base, _, _, _ = run_virtual(['lfd.imitation="closed_loop"'])
+    b = base.summary()
+    at = (b["imitation"][0]["start_s"] + b["imitation"][-1]["end_s"]) / 2
+    pushed, _, _, _ = run_virtual(['lfd.imitation="closed_loop"',
+                                   f"plant.push=[{{at_s = {at}, y_mm = 60.0}}]"])
+    s = pushed.summary()
+    before = [y for t, _, y in b["path_mm"] if at < t <= at + 0.06]
+    after = [y for t, _, y in s["path_mm"] if at < t <= at + 0.06]
+    assert before and after and after[0] - before[0] > 40.0
+    assert pushed.completed and in_workspace(pushed.imitation.targets, p)
+    wx, wy = s["workpiece_mm"]
+    end = s["transition_states_mm"][-1]
+    assert max(abs(wx - end[0]), abs(wy - end[1])) <= workpiece_bound_mm(p)
+
+
+def test_a_missed_pick_is_a_named_fault_and_nothing_is_put_down():
+    program, _, _, _ = run_virtual(["plant.workpiece_start_mm=[100.0, 50.0]"], max_s=120.0)
+    assert program.phase is Phase.HOLD and not program.completed
+    faults = [text for _, text in program.events if text.startswith("phase FAULT")]
+    assert faults == ["phase FAULT: fault: missed pick: the gripper came up at "
+                      + faults[0].split("came up at ")[1]]
+    assert "the station has it at (100.0, 50.0) mm" in faults[0]
+    assert not program.imitation.put_down and program.imitation.results == []
+    assert not any("put down" in text for _, text in program.events)

@@ -6,9 +6,13 @@ is taken as reached once both stand in the band, or after ``move_timeout_ms`` (r
 timed out). The last state is held until it has stood in the band for ``z_time_ms`` in a row (a
 pneumatic axis can creep after it stopped), then the workpiece is put down.
 
-Each state reports its target, where the transducers said the axes were, and where the station
-says the workpiece was (the data block's ``workpiece_x/y``, a measurement free of transducer
-noise, on an emulated station; None where the station has no such sensor).
+After the pick the station's ``workpiece_held`` is checked where it has that sensor: coming up
+without the workpiece is a fault (a missed pick), not a journey with an empty gripper.
+
+Each state reports its start and end time, its target, where the transducers said the axes
+were, and where the station says the workpiece was (the data block's ``workpiece_x/y``, a
+measurement free of transducer noise, on an emulated station; None where the station has no
+such sensor).
 """
 
 from __future__ import annotations
@@ -21,9 +25,17 @@ from hil.contract import AXES, MAGNET, Z_OUTPUT
 from hil.image import InputImage
 from hil.lfd.gripper import SEQUENCE, Step, reached
 from hil.lfd.sensors import Sensors
-from hil.lfd.steps import EventSink, Next, Outcome, Tick, valves
+from hil.lfd.steps import EventSink, Failed, Next, Outcome, Tick, valves
 from hil.lfd.targets import State, TargetStrategy
 from hil.s7_analog import to_signed
+
+PATH_EVERY_S = 0.05
+
+
+def workpiece_held(inputs: InputImage) -> bool | None:
+    """Whether the station says the gripper holds the workpiece; None where it has no sensor."""
+    held = inputs.data.get("workpiece_held")
+    return None if held is None else bool(held)
 
 
 def workpiece_mm(inputs: InputImage) -> State | None:
@@ -46,6 +58,10 @@ class StateResult:
     """Where the carried workpiece was at that moment, from the station's data block: an
     independent measurement (no transducer noise)."""
     timed_out: bool
+    start_s: float = 0.0
+    """When the move to this state began (slot time, from the start of the run)."""
+    end_s: float = 0.0
+    """When the state was taken as reached."""
 
     @property
     def error_mm(self) -> State:
@@ -63,7 +79,7 @@ class StateResult:
                 "workpiece_mm": None if w is None else list(w),
                 "workpiece_error_mm": None if w is None else [w[0] - self.target_mm[0],
                                                               w[1] - self.target_mm[1]],
-                "timed_out": self.timed_out}
+                "timed_out": self.timed_out, "start_s": self.start_s, "end_s": self.end_s}
 
 
 @dataclass
@@ -86,28 +102,47 @@ class Imitation:
     put_down: bool = False
     held_timed_out: bool = False
     """The final state was not held in the band before the put-down."""
+    path: list[tuple[float, float, float]] = field(default_factory=list)
+    """(time s, x mm, y mm) of the workpiece (of the carriage where the station has no
+    workpiece sensor) every ``PATH_EVERY_S`` while it is carried."""
     _target: State = (0.0, 0.0)
+    _move_started_s: float = 0.0
 
     def run(self, tick: Tick, bits: dict[str, bool]) -> Outcome:
         self.timer += 1
-        if self.step is Step.MOVE:
+        now = tick.slot * self.period_s
+        if self.step in (Step.MOVE, Step.HOLD):
             bits[MAGNET] = True
-            self._move(tick.inputs, bits)
-            return None
-        if self.step is Step.HOLD:
-            bits[MAGNET] = True
-            self._hold(bits)
+            self._sample_path(tick.inputs, tick.slot, now)
+            if self.step is Step.MOVE:
+                self._move(tick.inputs, bits, now)
+            else:
+                self._hold(bits)
             return None
         action = SEQUENCE[self.step]
         bits[Z_OUTPUT], bits[MAGNET] = action.z_down, action.magnet
         if not reached(action.until, tick.inputs.bits, self.timer >= self.z_cycles):
             return None
+        if self.step is Step.LIFT and workpiece_held(tick.inputs) is False:
+            return Failed(self._missed_pick(tick.inputs))
         self.step, self.timer = action.then, 0
         if self.step is Step.MOVE:
-            self._begin_move()
+            self._begin_move(now)
         elif self.step is Step.DONE:
             return self._put_down(tick.inputs)
         return None
+
+    def _missed_pick(self, inputs: InputImage) -> str:
+        here = f"({self.sensors.mm('x'):.1f}, {self.sensors.mm('y'):.1f}) mm"
+        w = workpiece_mm(inputs)
+        where = "" if w is None else f"; the station has it at ({w[0]:.1f}, {w[1]:.1f}) mm"
+        return f"missed pick: the gripper came up at {here} without the workpiece{where}"
+
+    def _sample_path(self, inputs: InputImage, slot: int, now: float) -> None:
+        every = max(1, round(PATH_EVERY_S / self.period_s))
+        if slot % every == 0:
+            w = workpiece_mm(inputs) or (self.sensors.mm("x"), self.sensors.mm("y"))
+            self.path.append((now, w[0], w[1]))
 
     def _put_down(self, inputs: InputImage) -> Outcome:
         self.put_down = True
@@ -121,7 +156,8 @@ class Imitation:
                      f"transition state")
         return Next()
 
-    def _begin_move(self) -> None:
+    def _begin_move(self, now: float) -> None:
+        self._move_started_s = now
         target = self.strategy.next(self.n, self.sensors)
         if target is None:
             self.step, self.timer = Step.HOLD, 0  # the last state: hold it, then put down
@@ -151,14 +187,14 @@ class Imitation:
             self.held_timed_out = True
             self.step, self.timer = Step.PLACE, 0
 
-    def _move(self, inputs: InputImage, bits: dict[str, bool]) -> None:
+    def _move(self, inputs: InputImage, bits: dict[str, bool], now: float) -> None:
         arrived = self._position(bits)
         timed_out = self.timer > self.move_timeout_cycles
         if arrived or timed_out:
             here = (self.sensors.mm("x"), self.sensors.mm("y"))
             self.results.append(StateResult(self.n, self._target, here, workpiece_mm(inputs),
-                                            timed_out))
+                                            timed_out, self._move_started_s, now))
             self.n += 1
             valves(bits, "x", 0)
             valves(bits, "y", 0)
-            self._begin_move()
+            self._begin_move(now)

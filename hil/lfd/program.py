@@ -217,5 +217,6 @@ class Program:
             "workpiece_mm": None if im is None or im.workpiece_mm is None
             else list(im.workpiece_mm),
             "put_down": im is not None and im.put_down,
+            "path_mm": [] if im is None else [list(p) for p in im.path],
             "final_hold_timed_out": im is not None and im.held_timed_out,
         }

@@ -7,6 +7,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
+from pydantic import Field
+
 from hil.profile import Profile, Range, Seconds, Table
 
 EMULATOR_WORDS = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiece_held",
@@ -30,6 +32,14 @@ class AxisPlant(Table):
     """Transducer noise, 1 sigma."""
 
 
+class Push(Table):
+    """An outside force on the carriage at a moment of plant time (a test-bench disturbance)."""
+
+    at_s: Annotated[float, Range(0)]
+    x_mm: float = 0.0
+    y_mm: float = 0.0
+
+
 class PlantConfig(Table):
     seed: Annotated[int, Range(0, 2**63)] = 1
     """Of the transducer noise and the tutor (numpy's generator takes no negative seed)."""
@@ -41,11 +51,25 @@ class PlantConfig(Table):
     grip_radius_mm: Annotated[float, Range(0)] = 15.0
     watchdog_ms: Annotated[float, Range(1)] = 200.0
     """Heartbeat unchanged this long: the valves drop to the safe state."""
+    carriage_start_mm: list[float] = Field(default_factory=lambda: [0.0, 0.0])
+    """Where the carriage stands when the station starts (x, y)."""
+    workpiece_start_mm: list[float] = Field(default_factory=lambda: [0.0, 0.0])
+    """Where the workpiece lies when the station starts (x, y); the program picks at the
+    origin."""
+    push: list[Push] = Field(default_factory=list)
+    """Disturbances: ``[[plant.push]] at_s = 40.0, y_mm = 60.0`` pushes the carriage (with a
+    held workpiece) by 60 mm in Y at 40 s of plant time."""
 
     step_s = Seconds("step_ms")
     watchdog_s = Seconds("watchdog_ms")
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
+        for key in ("carriage_start_mm", "workpiece_start_mm"):
+            point = getattr(self, key)
+            if len(point) != 2 or not all(0 <= v <= profile.axes[a]
+                                          for v, a in zip(point, ("x", "y"), strict=False)):
+                yield key, (f"{point}: expected [x, y] within the axes (0..{profile.axes['x']:g}"
+                            f", 0..{profile.axes['y']:g} mm)")
         for key, axis in (("x", self.x), ("y", self.y)):
             length = profile.axes[key]
             if axis.stroke_mm < length:

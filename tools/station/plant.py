@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from hil_tools.station.config import AxisPlant, PlantConfig
+from hil_tools.station.config import AxisPlant, PlantConfig, Push
 
 from hil.s7_analog import S7_NOMINAL, S7_OVERFLOW, S7_OVERSHOOT_MAX, S7_UNDERFLOW, S7_UNDERSHOOT_MIN
 
@@ -143,6 +143,11 @@ class Plant:
     def __post_init__(self) -> None:
         self.x = Axis(self.cfg.x, self.lengths["x"])
         self.y = Axis(self.cfg.y, self.lengths["y"])
+        for axis, mm in zip((self.x, self.y), self.cfg.carriage_start_mm, strict=True):
+            axis.displace(mm)
+        self.workpiece = (self.cfg.workpiece_start_mm[0], self.cfg.workpiece_start_mm[1])
+        self.pushes = sorted(self.cfg.push, key=lambda p: p.at_s)
+        """Disturbances still to come."""
         self._rng = np.random.default_rng(self.cfg.seed)
         self._noise_block = self._rng.standard_normal((4096, 2))
         self._noise_index = 0
@@ -170,6 +175,15 @@ class Plant:
         self.noise = (float(n[0]), float(n[1]))
         self.steps += 1
         self.time_s = self.steps * dt
+        while self.pushes and self.pushes[0].at_s <= self.time_s:
+            self.push(self.pushes.pop(0))
+
+    def push(self, push: Push) -> None:
+        """An outside force moves the carriage (and a held workpiece with it)."""
+        self.x.displace(push.x_mm)
+        self.y.displace(push.y_mm)
+        if self.held:
+            self.workpiece = (self.x.x, self.y.x)
 
     def _grip(self) -> None:
         if self.held:
