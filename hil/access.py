@@ -15,7 +15,9 @@ Zenoh does the work; this module only writes its configuration from ``[telemetry
   every user         ingress declare_subscriber, query; egress put, delete, reply
                      on ``hil/**`` (a viewer: subscribe and query only)
   ``operators``      and ingress put on ``hil/*/command`` and ``hil/*/command/<user>``
-  ``stations``       every message both ways on ``hil/**`` (bridges, linked routers)
+  ``stations``       every message both ways on ``hil/<user>/**``: a bridge logs in with its
+                     station name and speaks for that station only
+  ``routers``        every message both ways on ``hil/**`` (linked routers)
   =================  ================================================================
 
   Under deny, a message that no rule allows is dropped by the router (Zenoh logs it); the
@@ -27,7 +29,7 @@ that user can, so the key tells the bridge who sent a command (journaled with it
 
 A router that links out to another router cannot name the other side by user name (only the
 side that connects authenticates), so with access control such a link must be TLS, and the
-linked routers are named by their certificates' common names (``stations`` again).
+linked routers are named by their certificates' common names (in ``routers``).
 """
 
 from __future__ import annotations
@@ -102,32 +104,40 @@ def rules(users: list[str], auth: AuthConfig, routers_by_cn: bool) -> dict[str, 
 
     acl_rules = [rule("view-in", ["ingress"], VIEW_INGRESS, ["hil/**"]),
                  rule("view-out", ["egress"], VIEW_EGRESS, ["hil/**"]),
-                 rule("station", ["ingress", "egress"], ALL_MESSAGES, ["hil/**"])]
+                 rule("router", ["ingress", "egress"], ALL_MESSAGES, ["hil/**"])]
     subjects: list[dict[str, Any]] = [{"id": "users", "usernames": users}]
     policies = [{"rules": ["view-in", "view-out"], "subjects": ["users"]}]
+
+    def grant(rule_id: str, subject_id: str, subject: dict[str, Any]) -> None:
+        subjects.append({"id": subject_id, **subject})
+        policies.append({"rules": [rule_id], "subjects": [subject_id]})
+
     for n, operator in enumerate(auth.operators):
         acl_rules.append(rule(f"command-{n}", ["ingress"], ("put",),
                               [f"hil/*/{COMMAND}", f"hil/*/{COMMAND}/{operator}"]))
-        subjects.append({"id": f"operator-{n}", "usernames": [operator]})
-        policies.append({"rules": [f"command-{n}"], "subjects": [f"operator-{n}"]})
-    if auth.stations:
-        subjects.append({"id": "stations", "usernames": list(auth.stations)})
-        policies.append({"rules": ["station"], "subjects": ["stations"]})
+        grant(f"command-{n}", f"operator-{n}", {"usernames": [operator]})
+    for n, station in enumerate(auth.stations):
+        acl_rules.append(rule(f"station-{n}", ["ingress", "egress"], ALL_MESSAGES,
+                              [f"hil/{station}/**"]))
+        grant(f"station-{n}", f"station-{n}", {"usernames": [station]})
+    if auth.routers:
+        grant("router", "routers", {"usernames": list(auth.routers)})
         if routers_by_cn:
-            subjects.append({"id": "routers", "cert_common_names": list(auth.stations)})
-            policies.append({"rules": ["station"], "subjects": ["routers"]})
+            grant("router", "routers-by-certificate", {"cert_common_names": list(auth.routers)})
     return {"enabled": True, "default_permission": "deny", "rules": acl_rules,
             "subjects": subjects, "policies": policies}
 
 
 def check_users(users: list[str], auth: AuthConfig, path: Path, tls: bool) -> None:
-    """Operators are users; a station is a user, or with TLS a router's certificate name."""
-    for name in auth.operators:
-        if name not in users:
-            raise UserError(f"telemetry.auth.operators: {name!r} is not a user of {path}")
-    for name in auth.stations:
+    """Operators and stations are users; a router is a user, or with TLS a certificate's
+    common name."""
+    for key in ("operators", "stations"):
+        for name in getattr(auth, key):
+            if name not in users:
+                raise UserError(f"telemetry.auth.{key}: {name!r} is not a user of {path}")
+    for name in auth.routers:
         if name not in users and not tls:
-            raise UserError(f"telemetry.auth.stations: {name!r} is not a user of {path} (nor, "
+            raise UserError(f"telemetry.auth.routers: {name!r} is not a user of {path} (nor, "
                             "without [telemetry.tls], a router's certificate name)")
 
 

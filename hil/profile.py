@@ -129,6 +129,14 @@ def _station_name(name: str) -> str:
     return name
 
 
+def station_name(name: str, where: str) -> str:
+    """A station name from the command line (one chunk of a key: no ``/``, ``*``, ``$``)."""
+    try:
+        return _station_name(name)
+    except ValueError as exc:
+        raise UserError(f"{where}: {exc}") from None
+
+
 class StationConfig(Table):
     name: Annotated[str, AfterValidator(_station_name)]
     device: Text = "modbus"
@@ -195,6 +203,9 @@ class LfdConfig(Table):
     max_strokes: Annotated[int, Range(1, 10**6)] = 30
     trajectory: Annotated[tuple[str, ...], BeforeValidator(_sequence)] = ("k21", "k14")
     imitation: Literal["replay", "closed_loop"] = "replay"
+    home_before_imitation: bool = True
+    """HOME, then pick at the origin; false: IMITATE starts and picks where the carriage
+    stands (a start somewhere else, as the test bench's comparisons use)."""
     band_mm: Annotated[float, Range(0, low_open=True)] = 2.0
     band_hysteresis_mm: Annotated[float, Range(0, 50)] = 0.5
     pulse_below_mm: Annotated[float, Range(0)] = 15.0
@@ -242,8 +253,10 @@ LOOPBACK_HOSTS = ("127.", "[::1]", "localhost")
 
 
 def _user_name(name: str) -> str:
-    if not name or ":" in name or not name.isprintable() or name != name.strip():
-        raise ValueError(f"{name!r} is no user name (printable, no ':', no spaces around)")
+    """Also a chunk of the command key ``hil/<station>/command/<user>``: no key-expression
+    characters (``*``, ``/``, ``$``), no ``:`` (the users file's separator)."""
+    if not name or not all(c.isalnum() or c in "-_." for c in name):
+        raise ValueError(f"{name!r} may hold only letters, digits, -, _ and .")
     return name
 
 
@@ -262,9 +275,12 @@ class AuthConfig(Table):
     """Users that may command stations (put on ``hil/<station>/command``); every other user
     may only subscribe and query."""
     stations: list[UserName] = Field(default_factory=list)
-    """Who publishes and serves station data: bridges joining this router and routers linking
-    to it (user names), and, with TLS, the routers this one links to (their certificates'
-    common names)."""
+    """Bridges joining this router, each logged in with its station name: may publish and
+    serve under ``hil/<its name>/**`` only."""
+    routers: list[UserName] = Field(default_factory=list)
+    """Routers linked with this one: the user names of those that connect to it, and, with
+    TLS, the certificates' common names of those it connects to; they carry every message
+    under ``hil/**``."""
     user: UserName | None = None
     """This session's own user name, for joining a router that checks credentials."""
     password_file: Text | None = None
@@ -277,8 +293,9 @@ class AuthConfig(Table):
         return self.users_file is not None
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
-        if (self.operators or self.stations) and self.users_file is None:
-            yield "users_file", "missing: operators and stations are users of a users_file"
+        if (self.operators or self.stations or self.routers) and self.users_file is None:
+            yield "users_file", "missing: operators, stations and routers are users of a " \
+                                "users_file"
         if self.user is not None and (self.password_file is None) == (self.password_env is None):
             yield "user", "needs exactly one of password_file and password_env"
         if self.user is None and (self.password_file or self.password_env):

@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         exposed = profile_mod.TelemetryConfig(listen=listen).exposed
         if exposed:
             raise UserError(f"--listen {', '.join(exposed)}: beyond this machine a router needs "
-                            "--profile with [telemetry.auth] (or telemetry.insecure = true)")
+                            "--profile with [telemetry.auth] (or with telemetry.insecure = true)")
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())

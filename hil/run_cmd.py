@@ -191,7 +191,8 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
         if args.imitate_from:
             shared = fetch_taught(telemetry, profile, args.imitate_from)
         program = Program(profile, None if shared is None else
-                          taught_from(shared, profile.lfd.names, profile.axes))
+                          taught_from(shared, profile.lfd.names, profile.axes,
+                                      args.imitate_from))
         journal = Journal(out / "journal.jsonl", profile.path, profile.document, shared)
         runtime = Runtime(program, device, opened.clock or RealClock(profile.cycle.spin_s),
                           journal=journal, telemetry=telemetry, inbox=inbox, progress=say,
@@ -233,24 +234,31 @@ SHARED_TIMEOUT_S = 5.0
 
 def fetch_taught(telemetry: Telemetry | None, profile: Profile, station: str) -> dict[str, Any]:
     """The shared trajectory of ``station`` that this profile imitates (checked by the
-    caller); a user's error when it is not there."""
+    caller); a user's error when it is not there. Only a reply on that very key, naming that
+    station, is taken."""
     x_cell, y_cell = profile.lfd.trajectory
+    station = profile_mod.station_name(station, "--imitate-from")
     selector = f"hil/{station}/{shared_key(x_cell, y_cell)}"
     where = f"--imitate-from {station}: {selector}"
     if telemetry is None:
         raise UserError(f"{where}: needs telemetry (telemetry.enabled = true)")
+    problems = []
     for reply in telemetry.session.get(selector, timeout=SHARED_TIMEOUT_S):
         if reply.ok is None:
             continue
+        if str(reply.ok.key_expr) != selector:
+            problems.append(f"a reply on {str(reply.ok.key_expr)[:80]!r} ignored")
+            continue
         try:
             payload = json.loads(reply.ok.payload.to_bytes())
-            taught_from(payload, profile.lfd.names, profile.axes)
+            taught_from(payload, profile.lfd.names, profile.axes, station)
         except (ValueError, SharedTrajectoryError) as exc:
             raise UserError(f"{where}: {exc}") from None
         assert isinstance(payload, dict)
         return payload
-    raise UserError(f"{where}: no answer within {SHARED_TIMEOUT_S:g} s (is a router with "
-                    "--data on the network, and did the station learn?)")
+    raise UserError(f"{where}: no station shared it (is a router with --data on the network, "
+                    f"and did the station learn?)" + (f"; {'; '.join(problems)}" if problems
+                                                      else ""))
 
 
 def report(args: argparse.Namespace, out: Path, program: Program, runtime: Runtime,

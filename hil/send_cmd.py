@@ -5,9 +5,9 @@
 it authenticates and puts on ``hil/S/command/<user>``, the key only that operator may put on,
 so the bridge journals who sent it (``hil.access``). The command is checked here as the
 bridge will check it (``hil.commands``), so a typo is named at once. It then waits for the
-station's event about it: ``command from <sender>: ...`` (exit 0) or a rejection (exit 1); none
-within ``ACK_WAIT_S`` (a viewer's command, dropped by the router's access control, or no such
-station): one line, exit 1.
+station's event ``command from <sender>: ...`` (exit 0); none within ``ACK_WAIT_S`` (a viewer's
+command, dropped by the router's access control, or no such station): one line, exit 1. (A
+command the station rejects is one this check would already have named.)
 """
 
 from __future__ import annotations
@@ -49,33 +49,37 @@ def run(args: argparse.Namespace) -> int:
         lengths = profile.axes
     else:
         lengths = profile_mod.load(profile_mod.DEFAULT_PROFILE).axes
+    station = profile_mod.station_name(args.station, "--station")
     try:
-        parse(text, lengths)
+        command = parse(text, lengths)
     except CommandError as exc:
         raise UserError(f"command {exc}") from None
-    key = f"hil/{args.station}/{access.COMMAND}" + (f"/{user}" if user else "")
+    key = f"hil/{station}/{access.COMMAND}" + (f"/{user}" if user else "")
     session = client_session(args)
-    events = session.declare_subscriber(f"hil/{args.station}/event",
+    events = session.declare_subscriber(f"hil/{station}/event",
                                         zenoh.handlers.FifoChannel(1024))
     try:
         deadline = time.monotonic() + ROUTED_WAIT_S
         while not list(session.info.routers_zid()) and time.monotonic() < deadline:
             time.sleep(0.05)
         session.put(key, text)
-        answer = acknowledgement(events, text)
+        answer = acknowledgement(events, command.text, user)
     finally:
         session.close()
     if answer is None:
-        print(f"hil send: station {args.station} did not acknowledge {text!r} on {key} "
+        print(f"hil send: station {station} did not acknowledge {text!r} on {key} "
               f"within {ACK_WAIT_S:g} s: not on this network, or the network dropped it "
               f"(may {user or 'this session'} command it?)", file=sys.stderr)
         return 1
-    print(f"{args.station}: {answer}")
-    return 0 if answer.startswith("command from") else 1
+    print(f"{station}: {answer}")
+    return 0
 
 
-def acknowledgement(events: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]], text: str) -> str | None:
-    """The station's event about this command (accepted or rejected), if one comes in time."""
+def acknowledgement(events: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]], text: str,
+                    user: str | None) -> str | None:
+    """The station's event about this command (``text`` as the station writes it: the parsed
+    command's), from this user where there is one, if it comes in time."""
+    accepted = f"command from {user}: {text}" if user else None
     deadline = time.monotonic() + ACK_WAIT_S
     while time.monotonic() < deadline:
         sample = events.try_recv()
@@ -86,7 +90,7 @@ def acknowledgement(events: zenoh.Subscriber[zenoh.Handler[zenoh.Sample]], text:
             said = str(json.loads(sample.payload.to_bytes()).get("text", ""))
         except (ValueError, AttributeError):
             continue
-        if (said.startswith("command from") and said.endswith(f": {text}")) or \
-                (said.startswith("command rejected") and repr(text)[:20] in said):
+        if said == accepted or (accepted is None and said.startswith("command from")
+                                and said.endswith(f": {text}")):
             return said
     return None

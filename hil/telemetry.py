@@ -36,6 +36,7 @@ multicast scouting off; a profile or ``--connect`` can point it at an existing r
 from __future__ import annotations
 
 import json
+import re
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -79,11 +80,16 @@ def session_config(mode: str, listen: Sequence[str], connect: Sequence[str]) -> 
 
 
 def open_session(config: zenoh.Config, what: str) -> zenoh.Session:
-    """``zenoh.open`` with its refusal as a user's error (a bad or busy endpoint)."""
+    """``zenoh.open`` with its refusal as a user's error (a bad or busy endpoint; for a
+    client, also no router there, credentials refused or a certificate not trusted: Zenoh
+    says the same for all three)."""
     try:
         return zenoh.open(config)
     except zenoh.ZError as exc:
-        raise UserError(f"{what}: Zenoh refused the session: {exc}") from None
+        said = re.sub(r"\s+at /\S+\.rs:\d+\.?", "", str(exc)).strip()
+        hint = (" (nothing listening there, credentials refused, or a TLS certificate not "
+                "trusted)" if "Unable to connect" in said else "")
+        raise UserError(f"{what}: Zenoh refused the session: {said}{hint}") from None
 
 
 def offer(inbox: Inbox, payload: zenoh.ZBytes, sender: str) -> None:

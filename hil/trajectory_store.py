@@ -1,10 +1,14 @@
 """The router's store of shared trajectories (``hil router --data DIR``): a Zenoh storage.
 
-A subscriber on ``hil/*/trajectory/**`` keeps the last sample of every key, in memory and as
+A subscriber on ``hil/*/trajectory/*`` keeps the last sample of every key, in memory and as
 one file per key under DIR (written to a temporary file, then renamed: a crash leaves the old
 file or the new one, never half of one); a queryable on the same keys answers from it. Files
-are read back at start, so the store survives a restart of the router. A payload that is not a
-JSON object, or longer than ``MAX_BYTES``, is not kept (counted, and the key named).
+are read back at start, so the store survives a restart of the router. Kept only: a concrete
+key ``hil/<station>/trajectory/<x cell>-<y cell>`` (no wildcard: a put on ``hil/*/...`` would
+answer every query) of at most ``MAX_KEY_CHARS``, whose payload is a JSON object of at most
+``MAX_BYTES`` naming that same station, up to ``MAX_KEYS`` keys; anything else is refused
+(counted, and the key named), as is a file that cannot be written (a full disk). With access
+control, only the station itself may put under its key (``hil.access``).
 
 Written by hand rather than with zenohd's storage manager: the Python wheel has no plugins,
 and this is one subscriber, one queryable and a folder.
@@ -24,8 +28,10 @@ import zenoh
 from hil.errors import UserError
 from hil.lfd.shared import KEY
 
-KEYS = f"hil/*/{KEY}/**"
+KEYS = f"hil/*/{KEY}/*"
 MAX_BYTES = 1 << 20
+MAX_KEYS = 4096
+MAX_KEY_CHARS = 160
 
 
 class TrajectoryStore:
@@ -52,25 +58,38 @@ class TrajectoryStore:
             except OSError as exc:
                 self.say(f"--data {self.folder}: {path.name}: {exc.strerror or exc}; left alone")
                 continue
-            if zenoh.KeyExpr(KEYS).intersects(zenoh.KeyExpr(key)) and _usable(data):
+            problem = refusal(key, data)
+            if problem is None and len(found) < MAX_KEYS:
                 found[key] = data
             else:
-                self.say(f"--data {self.folder}: {path.name} is no stored trajectory; left alone")
+                self.say(f"--data {self.folder}: {path.name} is no stored trajectory "
+                         f"({problem or 'too many'}); left alone")
         return found
 
     def _keep(self, sample: zenoh.Sample) -> None:
         key, data = str(sample.key_expr), sample.payload.to_bytes()
-        if not _usable(data):
+        problem = refusal(key, data)
+        if problem is None and key not in self.samples and len(self.samples) >= MAX_KEYS:
+            problem = f"the store holds {MAX_KEYS} keys already"
+        if problem is None:
+            problem = self._write(key, data)
+        if problem is not None:
             self.refused += 1
-            self.say(f"not kept: {key}: not a JSON object of at most {MAX_BYTES} bytes")
+            self.say(f"not kept: {key[:MAX_KEY_CHARS]!r}: {problem}")
             return
+        self.say(f"kept {key}")
+
+    def _write(self, key: str, data: bytes) -> str | None:
         path = self.folder / f"{quote(key, safe='')}.json"
         temporary = path.with_suffix(".tmp")
         with self._lock:
-            temporary.write_bytes(data)
-            os.replace(temporary, path)
+            try:
+                temporary.write_bytes(data)
+                os.replace(temporary, path)
+            except OSError as exc:
+                return f"cannot write {path}: {exc.strerror or exc}"
             self.samples[key] = data
-        self.say(f"kept {key}")
+        return None
 
     def _answer(self, query: zenoh.Query) -> None:
         with self._lock:
@@ -84,10 +103,19 @@ class TrajectoryStore:
         self._subscriber.undeclare()
 
 
-def _usable(data: bytes) -> bool:
+def refusal(key: str, data: bytes) -> str | None:
+    """Why this sample is not kept; None if it is (see the module doc)."""
+    parts = key.split("/")
+    if len(key) > MAX_KEY_CHARS or len(parts) != 4 or parts[0] != "hil" or parts[2] != KEY:
+        return f"not a key hil/<station>/{KEY}/<pair> of at most {MAX_KEY_CHARS} characters"
+    if any(not part or "*" in part or "$" in part for part in parts):
+        return "a key with a wildcard or an empty chunk"
     if len(data) > MAX_BYTES:
-        return False
+        return f"longer than {MAX_BYTES} bytes"
     try:
-        return isinstance(json.loads(data), dict)
+        payload = json.loads(data)
     except ValueError:
-        return False
+        return "not JSON"
+    if not isinstance(payload, dict) or payload.get("station") != parts[1]:
+        return f"not a JSON object naming station {parts[1]!r}"
+    return None

@@ -58,12 +58,16 @@ def client_session(args: argparse.Namespace) -> zenoh.Session:
         if not e.startswith(profile_mod.ENDPOINT_PROTOCOLS):
             raise UserError(f"--connect {e!r}: expected PROTOCOL/ADDRESS:PORT")
     config = session_config("client", [], args.connect)
+    tls = False
     if args.profile:
         profile = profile_mod.load(profile_mod.find(args.profile),
                                    [*args.set, "telemetry.listen=[]"])
         access.configure(config, profile.telemetry, profile.folder, accepting=False)
+        tls = profile.telemetry.tls is not None
     elif args.set:
         raise UserError("--set: only with --profile")
+    if not tls and any(e.startswith("tls/") for e in args.connect):
+        raise UserError("--connect tls/...: needs --profile with [telemetry.tls] (root_ca)")
     return open_session(config, f"--connect {', '.join(args.connect)}")
 
 
@@ -131,6 +135,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--duration {args.duration}: must be a number of seconds above 0")
     if not 0 < args.rate < float("inf"):
         raise UserError(f"--rate {args.rate}: must be a number of lines a second above 0")
+    if args.station != "*":
+        profile_mod.station_name(args.station, "--station")
     session = client_session(args)
     table = Table() if "*" in args.station and sys.stdout.isatty() and not args.json else None
     stop = {"now": False}

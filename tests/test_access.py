@@ -45,6 +45,10 @@ def test_loopback_is_not_exposed(listen):
     (['telemetry.auth.password_env="P"'], "telemetry.auth.user"),
     (['telemetry.auth.operators=["a:b"]', 'telemetry.auth.users_file="u"'],
      "telemetry.auth.operators"),
+    (['telemetry.auth.operators=["*"]', 'telemetry.auth.users_file="u"'],
+     "telemetry.auth.operators"),
+    (['telemetry.auth.stations=["a/b"]', 'telemetry.auth.users_file="u"'],
+     "telemetry.auth.stations"),
     (['telemetry.listen=["tls/127.0.0.1:0"]'], "telemetry.tls"),
     (['telemetry.tls.root_ca="ca.pem"', 'telemetry.tls.certificate="c.pem"'],
      "telemetry.tls.certificate"),
@@ -75,10 +79,10 @@ def test_an_operator_must_be_a_user(tmp_path):
         access.configure(session_config("peer", [], []), profile.telemetry, tmp_path)
 
 
-def test_the_rules_let_viewers_look_and_only_operators_command():
+def test_the_rules_let_viewers_look_only_operators_command_stations_speak_for_themselves():
     auth = load('telemetry.auth.users_file="u"', 'telemetry.auth.operators=["op"]',
-                'telemetry.auth.stations=["bridge"]').telemetry.auth
-    acl = access.rules(["op", "view", "bridge"], auth, routers_by_cn=False)
+                'telemetry.auth.stations=["s1"]', 'telemetry.auth.routers=["r2"]').telemetry.auth
+    acl = access.rules(["op", "view", "s1", "r2"], auth, routers_by_cn=False)
     assert acl["default_permission"] == "deny"
     rules = {r["id"]: r for r in acl["rules"]}
     subjects = {s["id"]: s for s in acl["subjects"]}
@@ -93,7 +97,7 @@ def test_the_rules_let_viewers_look_and_only_operators_command():
                         return True
         return False
 
-    for user in ("op", "view", "bridge"):
+    for user in ("op", "view", "s1", "r2"):
         assert allowed(user, "ingress", "declare_subscriber", "hil/s1/state")
         assert allowed(user, "ingress", "query", "hil/s1/status")
         assert allowed(user, "egress", "put", "hil/s1/state")
@@ -103,8 +107,14 @@ def test_the_rules_let_viewers_look_and_only_operators_command():
     assert not allowed("op", "ingress", "put", "hil/s1/state")
     assert not allowed("view", "ingress", "put", "hil/s1/command")
     assert not allowed("view", "ingress", "declare_queryable", "hil/s1/status")
-    assert allowed("bridge", "ingress", "put", "hil/s1/state")
-    assert allowed("bridge", "ingress", "declare_queryable", "hil/s1/status")
+    # a station speaks for itself only: not for another station, nor as an operator of one
+    assert allowed("s1", "ingress", "put", "hil/s1/state")
+    assert allowed("s1", "ingress", "declare_queryable", "hil/s1/status")
+    assert allowed("s1", "ingress", "put", "hil/s1/trajectory/k21-k14")
+    assert not allowed("s1", "ingress", "put", "hil/s2/state")
+    assert not allowed("s1", "ingress", "put", "hil/s2/command/op")
+    assert not allowed("s1", "ingress", "put", "hil/s2/trajectory/k21-k14")
+    assert allowed("r2", "ingress", "put", "hil/s2/command/op")  # a linked router carries all
 
 
 def _matches(pattern, key):
@@ -165,6 +175,7 @@ def test_every_pair_is_shared_with_its_states_in_mm():
     (lambda p: p["history"].update(x=[]), "history.x: no rows"),
     (lambda p: p["patterns"].update(y=["a"]), "patterns.y"),
     (lambda p: p.pop("station"), "station"),
+    (lambda p: p["patterns"].update(x=[]), "patterns.x: 0 patterns for 3 rows"),
 ])
 def test_a_shared_trajectory_from_another_machine_is_checked(change, complaint):
     payload = json.loads(json.dumps(shared_example()["trajectory/k21-k11"]))
@@ -173,3 +184,26 @@ def test_a_shared_trajectory_from_another_machine_is_checked(change, complaint):
         taught_from(payload, NAMES, LENGTHS)
     with pytest.raises(SharedTrajectoryError, match="not a JSON object"):
         taught_from([1, 2], NAMES, LENGTHS)
+
+
+def test_a_shared_trajectory_must_be_the_asked_stations():
+    payload = json.loads(json.dumps(shared_example()["trajectory/k21-k11"]))
+    assert taught_from(payload, NAMES, LENGTHS, "A").station == "A"
+    with pytest.raises(SharedTrajectoryError, match="station 'A': not 'B'"):
+        taught_from(payload, NAMES, LENGTHS, "B")
+
+
+@pytest.mark.parametrize(("key", "station", "complaint"), [
+    ("hil/*/trajectory/k21-k14", "*", "wildcard"),
+    ("hil/A/trajectory/*", "A", "wildcard"),
+    ("hil/A/trajectory/k21-k14", "B", "naming station 'A'"),
+    ("hil/A/trajectory/" + "k" * 200, "A", "at most 160"),
+    ("hil/A/other/k21-k14", "A", "not a key"),
+])
+def test_the_store_keeps_only_a_stations_own_concrete_key(key, station, complaint):
+    from hil.trajectory_store import refusal
+
+    data = json.dumps({"station": station}).encode()
+    assert complaint in refusal(key, data)
+    assert refusal("hil/A/trajectory/k21-k14", json.dumps({"station": "A"}).encode()) is None
+    assert "not JSON" in refusal("hil/A/trajectory/k21-k14", b"\xff")

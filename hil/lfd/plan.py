@@ -8,12 +8,14 @@ from hil.contract import Phase
 from hil.lfd.steps import EventSink
 
 
-def process(demonstration: str) -> list[Phase]:
+def process(demonstration: str | None, home_before_imitation: bool = True) -> list[Phase]:
     """The paper's process: unlearn, demonstrate (by teleoperation, or the simulated pattern
-    sequence), imitate."""
+    sequence), imitate; ``demonstration`` None: taught by another station, imitate only."""
     teach = ([Phase.DEMO_X, Phase.HOME, Phase.DEMO_Y] if demonstration == "teleoperation"
              else [Phase.SIMULATE])
-    return [Phase.HOME, Phase.UNLEARN, *teach, Phase.HOME, Phase.IMITATE, Phase.DONE]
+    learn = [] if demonstration is None else [Phase.HOME, Phase.UNLEARN, *teach]
+    home = [Phase.HOME] if home_before_imitation else []
+    return [*learn, *home, Phase.IMITATE, Phase.DONE]
 
 
 class PhasePlan:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import asdict
 from typing import Any
 
@@ -20,24 +21,27 @@ from hil.lfd.sensors import Sensors
 from hil.lfd.shared import Taught, payloads
 from hil.lfd.steps import Failed, Handler, Log, Next, Outcome, Tick
 from hil.lfd.supervisor import Supervisor
-from hil.lfd.targets import ClosedLoop, Replay, TargetStrategy
+from hil.lfd.targets import ClosedLoop, Replay, State, TargetStrategy
 from hil.lfd.view import ProgramView
 from hil.net import classify
 from hil.profile import Profile
 
 
 class Program:
-    def __init__(self, profile: Profile, taught: Taught | None = None) -> None:
+    def __init__(self, profile: Profile, taught: Taught | None = None,
+                 strategy: Callable[[list[State]], TargetStrategy] | None = None) -> None:
         """``taught``: cascades learned on another station (``hil.lfd.shared``): no
-        demonstration, HOME then IMITATE."""
+        demonstration, HOME then IMITATE. ``strategy``: makes the imitation's target strategy
+        from the learned states instead of ``lfd.imitation`` (a baseline to compare with)."""
+        self.custom_strategy = strategy
         self.profile = profile
         self.cfg = cfg = profile.lfd
         self.period = period = profile.cycle.period_s
         self.lengths = dict(profile.axes)
         self.log = Log()
         self.taught = taught
-        self.plan = PhasePlan(process(cfg.demonstration) if taught is None
-                              else [Phase.HOME, Phase.IMITATE, Phase.DONE], self.log)
+        self.plan = PhasePlan(process(None if taught else cfg.demonstration,
+                                      cfg.home_before_imitation), self.log)
         self.supervisor = Supervisor(self.plan, self.log, period,
                                      profile.cycle.io_fault_after_s)
         self.sensors = Sensors(self.lengths, period, max(1, round(cfg.settle_s / period)))
@@ -166,10 +170,11 @@ class Program:
         states = [(float(x), float(y)) for x, y in trajectory.states_mm(self.lengths)]
         self.trajectory_states = states
         strategy: TargetStrategy = (
-            ClosedLoop(self.learning, trajectory, states, self.lengths, self.cfg.band_mm)
+            self.custom_strategy(states) if self.custom_strategy is not None
+            else ClosedLoop(self.learning, trajectory, states, self.lengths, self.cfg.band_mm)
             if self.cfg.imitation == "closed_loop" else Replay(states))
         self.log(f"imitation of ({trajectory.x_cell}, {trajectory.y_cell}) "
-                 f"[{self.cfg.imitation}]: {len(states)} transition states")
+                 f"[{strategy.name}]: {len(states)} transition states")
         imitation = Imitation(strategy, self.sensors, self.positioners, self.log, self.period,
                               max(1, round(self.cfg.z_time_s / self.period)),
                               self.cfg.move_timeout_s / self.period)

@@ -54,14 +54,17 @@ def payloads(station: str, names: dict[str, list[str]], history: dict[str, list[
     return result
 
 
-def taught_from(payload: Any, names: dict[str, list[str]], lengths: dict[str, float]
-                ) -> Taught:
-    """The cascades of a shared trajectory, checked against this station's cells and axes."""
+def taught_from(payload: Any, names: dict[str, list[str]], lengths: dict[str, float],
+                station: str | None = None) -> Taught:
+    """The cascades of a shared trajectory, checked against this station's cells and axes
+    (and, given ``station``, that it is that station's)."""
     if not isinstance(payload, dict):
         raise SharedTrajectoryError("not a JSON object")
-    station = payload.get("station")
-    if not isinstance(station, str):
+    named = payload.get("station")
+    if not isinstance(named, str):
         raise SharedTrajectoryError("station: missing")
+    if station is not None and named != station:
+        raise SharedTrajectoryError(f"station {named!r}: not {station!r}")
     if payload.get("cells") != names:
         raise SharedTrajectoryError(f"cells {payload.get('cells')!r}: this station's are {names}")
     theirs = payload.get("lengths_mm")
@@ -85,7 +88,10 @@ def taught_from(payload: Any, names: dict[str, list[str]], lengths: dict[str, fl
         pats = patterns.get(a)
         if not isinstance(pats, list) or not all(_degree(v) for v in pats):
             raise SharedTrajectoryError(f"patterns.{a}: not a list of degrees in [0, 1]")
-    return Taught(station, {a: [list(map(float, r)) for r in history[a]] for a in AXES},
+        if len(pats) != len(rows) - 1:
+            raise SharedTrajectoryError(f"patterns.{a}: {len(pats)} patterns for "
+                                        f"{len(rows)} rows of history (one per Refresh)")
+    return Taught(named, {a: [list(map(float, r)) for r in history[a]] for a in AXES},
                   {a: [float(v) for v in patterns[a]] for a in AXES})
 
 

@@ -255,26 +255,27 @@ def test_bench_fleet_reports_what_arrived_from_every_station():
 
 
 def test_linked_routers_with_access_control_carry_a_station_to_a_far_viewer(tmp_path, procs):
-    """Router B links to router A over TLS, logging in as a station of A's; B names A by its
-    certificate. A bridge on A (logged in as a station), a viewer on B: the viewer gets the
-    bridge's state samples and may query its status across both routers."""
+    """Router B links to router A over TLS, logging in as one of A's routers; B names A by its
+    certificate. A bridge on A (logged in with its station name), a viewer on B: the viewer
+    gets the bridge's state samples and may query its status across both routers."""
     ca = Authority(tmp_path, "plant-ca")
     users = tmp_path / "users.txt"
-    users.write_text("router-b:b-secret\nbridge:bridge-secret\nview:view-secret\n")
-    for name, secret in (("b", "b-secret"), ("bridge", "bridge-secret")):
+    users.write_text("router-b:b-secret\nfar:far-secret\nview:view-secret\n")
+    for name, secret in (("b", "b-secret"), ("far", "far-secret")):
         (tmp_path / f"{name}.password").write_text(secret + "\n")
 
-    def router(name, stations, *extra):
+    def router(name, routers, *extra):
         issued = ca.issue(name)
         return Process(["router", "--listen", "tls/127.0.0.1:0", "--profile", "gantry-emulated",
                         "--set", f'telemetry.auth.users_file="{users}"',
-                        "--set", f"telemetry.auth.stations={json.dumps(stations)}",
+                        "--set", f"telemetry.auth.routers={json.dumps(routers)}",
+                        "--set", 'telemetry.auth.stations=["far"]',
                         "--set", f'telemetry.tls.root_ca="{ca.path}"',
                         "--set", f'telemetry.tls.certificate="{issued.certificate}"',
                         "--set", f'telemetry.tls.private_key="{issued.private_key}"', *extra],
                        name)
 
-    a = router("router-a", ["router-b", "bridge"])
+    a = router("router-a", ["router-b"])
     procs.append(a)
     at_a = a.wait_for(r"router on (tls/127\.0\.0\.1:\d+)", 30).group(1)
     b = router("router-b", ["router-a"], "--connect", at_a, "--set",
@@ -289,8 +290,8 @@ def test_linked_routers_with_access_control_carry_a_station_to_a_far_viewer(tmp_
     procs.append(viewer)
     time.sleep(1.0)
     bridge = Process(["run", "--station", "far", "--connect", at_a, *REAL_TIME_SIM, *SIMULATED,
-                      "--set", 'telemetry.auth.user="bridge"',
-                      "--set", f'telemetry.auth.password_file="{tmp_path / "bridge.password"}"',
+                      "--set", 'telemetry.auth.user="far"',
+                      "--set", f'telemetry.auth.password_file="{tmp_path / "far.password"}"',
                       "--set", f'telemetry.tls.root_ca="{ca.path}"',
                       "--no-plots", "--quiet", "--out", str(tmp_path / "far")], "bridge")
     procs.append(bridge)
