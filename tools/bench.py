@@ -6,7 +6,8 @@ import argparse
 import importlib
 
 BENCHES = {"cells": "hil_tools.bench_cells", "cycle": "hil_tools.bench_cycle",
-           "can": "hil_tools.bench_can", "fleet": "hil_tools.bench_fleet"}
+           "can": "hil_tools.bench_can", "fleet": "hil_tools.bench_fleet",
+           "lfd": "hil_tools.bench_lfd"}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

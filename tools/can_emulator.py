@@ -6,7 +6,8 @@ every ``can.transducer_period_ms``: X_TRANSDUCER, Y_TRANSDUCER, STATION_INPUTS; 
 periods WORKPIECE; every two VALVE_FEEDBACK. The valve terminal obeys VALVE_COMMAND and drops
 to the safe state when no command arrived for ``can.valve_timeout_ms`` or the heartbeat in
 BRIDGE_HEARTBEAT stopped changing for ``plant.watchdog_ms``; VALVE_FEEDBACK then says
-``timed_out``. EMULATOR_CONTROL (test bench only) silences a transducer node or breaks its wire.
+``timed_out``. EMULATOR_CONTROL (test bench only) silences a transducer node or breaks its wire;
+EMULATOR_PUSH (test bench only) pushes the carriage.
 """
 
 from __future__ import annotations
@@ -85,6 +86,8 @@ class CanEmulator:
                                             ("Y_TRANSDUCER", "silence_y")) if values[key]}
             st.plant.x.wire_break = bool(values["wire_break_x"])
             st.plant.y.wire_break = bool(values["wire_break_y"])
+        elif m.name == "EMULATOR_PUSH":
+            st.push(values["push_x"], values["push_y"])
 
     def frame(self, name: str) -> dict[str, Any]:
         st, plant = self.station, self.station.plant

@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from hil import profile as profile_mod
+from hil import strokes_csv
 from hil.net import Cascade, Trajectory, classify, figure9_network, record, trajectories
 
 DATA = Path(__file__).parent / "data"
@@ -129,6 +131,22 @@ def learning_run() -> tuple[dict[str, npt.NDArray[np.float64]], list[Trajectory]
     return history, trajs
 
 
+def print_table5(out: Path) -> None:
+    """Table 5 (the paper prints no values for it): the default emulated teleoperation, in
+    virtual time, in the layout of ``strokes.csv``, beside Table 4's simulated sequence."""
+    from hil_tools.virtual import simulate
+
+    profile = profile_mod.load()
+    program = simulate(profile)
+    strokes = program.teleoperation.strokes
+    path = strokes_csv.write(out / "table5.csv", strokes, profile.lfd.cells)
+    print(f"Table 5 (teleoperation of the default emulated station, plant seed "
+          f"{program.profile.document['plant'].get('seed', 1)}): {len(strokes)} strokes, {path}")
+    print("  " + "  ".join(strokes_csv.header(profile.lfd.cells)))
+    for row in strokes_csv.rows(strokes):
+        print("  " + "  ".join(f"{v:.4f}" if isinstance(v, float) else str(v) for v in row))
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out/paper"),
                         help="folder for the CSV tables and PNG figures (out/paper)")
@@ -182,6 +200,8 @@ def run(args: argparse.Namespace) -> int:
           + ", ".join(f"{n} {k}" for k, n in counts.items()))
     for t in sorted(trajs, key=lambda t: t.nonlinearity, reverse=True):
         print(f"  {t.name}: {classes[t.name]:6s} nonlinearity {t.nonlinearity:.4f}")
+
+    print_table5(out)
 
     figures = paper_figures.draw_all(out, t2, t3, trajs, classes)
     for f in figures:

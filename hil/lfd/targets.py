@@ -10,9 +10,11 @@ i-1 (the demonstrated pattern for the first cell). For the imitation, each axis 
 of its cascade: before state n it holds the learned outputs of step n-1, with the trajectory's
 cell replaced by where the transducer says the axis *is* (as a fraction of the axis); one step
 of the equation with the pattern the cascade learned at step n gives that cell's next output,
-and that output times the axis length is the target. Undisturbed, the measurement equals the
-learned state and the target is the learned state n exactly (the step is the one learning
-made), so the closed loop passes every learned state as replay does; pushed by ``d``, the
+and that output times the axis length is the target. An axis that stands within the band of
+the learned state is *at* it, by the same rule that took the state as reached, and its learned
+output is kept: undisturbed, the target is the learned state n exactly (the step is the one
+learning made), so the closed loop passes every learned state as replay does (carrying each
+state's positioning error on, halved, would add up to half a band more); pushed by ``d``, the
 target keeps ``lF * d / 2`` of the push (the equation weighs the previous output by lF/2), so
 the path converges back to the learned one, halving the offset each state with lF = 1. The last
 state is the learned end state of the trajectory (its goal). A ``target`` command replaces an
@@ -109,7 +111,9 @@ class ClosedLoop:
             return rows[-1][self.index[axis]]
         live, i = self.live[axis], self.index[axis]
         live.outputs = list(rows[n - 1])
-        live.outputs[i] = measured(axis, sensors)
+        here = measured(axis, sensors)
+        if abs(here - rows[n - 1][i]) * self.lengths[axis] > self.band_mm:
+            live.outputs[i] = here  # off the learned state: correct from where it is
         live.previous = list(live.outputs)
         return live.step(patterns[n - 1])[i]
 

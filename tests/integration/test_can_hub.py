@@ -98,3 +98,43 @@ def test_injected_error_frame_and_garbage(hub):
     finally:
         raw.close()
         listener.shutdown()
+
+
+def test_the_test_bench_pushes_the_carriage_with_a_frame(hub):
+    """EMULATOR_PUSH from the DBC: +60 mm in Y, once per frame, seen in the Y transducer's
+    frames (noise 0.55 mm: the mean of ten frames is within 1.5 mm)."""
+    import cantools
+
+    from hil import profile
+
+    can_profile = profile.PROFILE_DIR / "gantry-can-emulated.toml"
+    emulator = Process(["emulate", "can", "--profile", str(can_profile), "--set",
+                        f"can.port={hub}", "--set", "can.channel=\"push\""], "can emulator")
+    try:
+        emulator.wait_for("emulating the gantry's CAN nodes", 30)
+        db = cantools.database.load_file(str(profile.PROFILE_DIR / "gantry.dbc"))
+        y_frame, push = db.get_message_by_name("Y_TRANSDUCER"), \
+            db.get_message_by_name("EMULATOR_PUSH")
+        observer = bus(hub, "push")
+        try:
+            def mean_y():
+                values = []
+                deadline = time.monotonic() + 5
+                while len(values) < 10 and time.monotonic() < deadline:
+                    m = observer.recv(timeout=0.1)
+                    if m is not None and m.arbitration_id == y_frame.frame_id:
+                        values.append(y_frame.decode(m.data)["position"])
+                assert len(values) == 10
+                return sum(values) / len(values)
+
+            before = mean_y()
+            observer.send(can.Message(arbitration_id=push.frame_id, is_extended_id=False,
+                                      data=push.encode({"push_x": 0.0, "push_y": 60.0})))
+            time.sleep(0.1)
+            while observer.recv(timeout=0) is not None:  # frames from before the push
+                pass
+            assert mean_y() - before == pytest.approx(60.0, abs=1.5)
+        finally:
+            observer.shutdown()
+    finally:
+        emulator.stop()

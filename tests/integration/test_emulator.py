@@ -44,7 +44,8 @@ def test_outputs_follow_the_heartbeat(client):
 
 @pytest.mark.parametrize(("call", "args"), [
     ("read_coils", (16, 1)), ("read_discrete_inputs", (16, 1)),
-    ("read_input_registers", (2, 1)), ("read_holding_registers", (9, 3)),
+    ("read_input_registers", (2, 1)),
+    ("read_holding_registers", (max(IO.holding_registers.values()), 2)),  # past the last
     ("write_register", (0, 5)),  # the status word is read-only
 ])
 def test_outside_the_image_is_illegal_data_address(client, call, args):
@@ -61,3 +62,26 @@ def test_mb_server_counters(client):
     after = client.read_holding_registers(0, count=10, device_id=1).registers
     assert after[hr["requests"]] - before[hr["requests"]] == 2
     assert after[hr["exceptions"]] - before[hr["exceptions"]] == 1
+
+
+def y_mm(client):
+    word = client.read_input_registers(IO.input_registers["y_position"], count=1,
+                                       device_id=1).registers[0]
+    return (word - 0x10000 if word & 0x8000 else word) / 27648 * P.axes["y"]
+
+
+def test_the_test_bench_pushes_the_carriage_through_a_register(client):
+    """``push_y`` = 600 (0.1 mm) moves the carriage 60 mm in Y, once; the word reads 0 again.
+    Transducer noise is 0.55 mm: the average of a few readings is within 1 mm."""
+    before = sum(y_mm(client) for _ in range(5)) / 5
+    assert client.write_register(IO.holding_registers["push_y"], 600,
+                                 device_id=1).isError() is False
+    after = sum(y_mm(client) for _ in range(5)) / 5
+    assert after - before == pytest.approx(60.0, abs=1.5)
+    word = client.read_holding_registers(IO.holding_registers["push_y"], count=1,
+                                         device_id=1).registers[0]
+    assert word == 0
+    # a negative push in two's complement: back by 60 mm
+    client.write_register(IO.holding_registers["push_y"], 0x10000 - 600, device_id=1)
+    back = sum(y_mm(client) for _ in range(5)) / 5
+    assert back - before == pytest.approx(0.0, abs=1.5)

@@ -12,9 +12,10 @@ from pydantic import Field
 from hil.profile import Profile, Range, Seconds, Table
 
 EMULATOR_WORDS = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiece_held",
-                  "fault_inject", "requests", "exceptions")
+                  "fault_inject", "requests", "exceptions", "push_x", "push_y")
 """The emulator's own data-block words beyond the station contract: MB_SERVER-like status and
-counters, and the test bench's workpiece position and fault injection."""
+counters, and the test bench's workpiece position, fault injection and pushes (``push_x``,
+``push_y``: a signed 0.1 mm displacement of the carriage, done once when written)."""
 
 
 class AxisPlant(Table):

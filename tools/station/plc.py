@@ -16,18 +16,19 @@ import time
 from collections.abc import Sequence
 from dataclasses import replace
 
-from hil_tools.station.config import EMULATOR_WORDS, PlantConfig, TutorConfig
+from hil_tools.station.config import EMULATOR_WORDS, PlantConfig, Push, TutorConfig
 from hil_tools.station.plant import Outputs, Plant
 from hil_tools.station.tutor import Tutor
 
 from hil.contract import BRIDGE_WORDS, made_safe
 from hil.image import InputImage, OutputImage
 from hil.profile import Profile
-from hil.s7_analog import to_word
+from hil.s7_analog import to_signed, to_word
 
 STATUS_RUNNING, STATUS_WATCHDOG, STATUS_AIR, STATUS_CONNECTED = 1, 2, 4, 8
 MAX_CATCH_UP_STEPS = 500
 FAULT_X_WIRE_BREAK, FAULT_Y_WIRE_BREAK = 1, 2
+PUSH_WORDS = ("push_x", "push_y")
 READ_ONLY = ("status", "watchdog_trips", "workpiece_x", "workpiece_y", "workpiece_held",
              "requests", "exceptions")
 
@@ -112,7 +113,14 @@ class Station:
             if name == "fault_inject":
                 self.plant.x.wire_break = bool(value & FAULT_X_WIRE_BREAK)
                 self.plant.y.wire_break = bool(value & FAULT_Y_WIRE_BREAK)
+            if name in PUSH_WORDS:  # one push per write, the word reads 0 again
+                self.push(**{f"{name[-1]}_mm": to_signed(value) / 10})
+                continue
             self.holding[name] = value
+
+    def push(self, x_mm: float = 0.0, y_mm: float = 0.0) -> None:
+        """The test bench pushes the carriage (and a held workpiece) now."""
+        self.plant.push(Push(at_s=self.plant.time_s, x_mm=x_mm, y_mm=y_mm))
 
     def write(self, outputs: OutputImage) -> None:
         """The bridge's whole output image: data block words first, then the bits."""
