@@ -146,11 +146,12 @@ def test_garbage_and_bad_frames_before_good_replies_are_counted_and_ride_through
     d.shutdown()
 
 
-@pytest.mark.parametrize(("area", "function", "address"), [
-    ("discrete_inputs", 2, "0..15"), ("input_registers", 4, "0..1"),
-    ("holding_registers", 3, "0..9"), ("coils", 1, "0..5")])
+@pytest.mark.parametrize(("area", "function"), [
+    ("discrete_inputs", 2), ("input_registers", 4), ("holding_registers", 3), ("coils", 1)])
 def test_exception_2_at_the_first_connect_is_a_profile_error_naming_area_and_address(
-        plc, area, function, address):
+        plc, area, function):
+    mapped = getattr(io(profile.load()), area).values()
+    address = f"{min(mapped)}..{max(mapped)}"  # the area as the profile maps it, read at once
     server = plc(lambda req: [exception_reply(req, 2) if req.function == function
                               else good_reply(req)])
     d, _ = device_for(server)

@@ -14,7 +14,7 @@ from hil.image import InputImage, OutputImage
 from hil.lfd.demonstration import Simulation, Teleoperation
 from hil.lfd.gripper import Step
 from hil.lfd.homing import Homing
-from hil.lfd.imitation import Imitation
+from hil.lfd.imitation import Imitation, workpiece_held
 from hil.lfd.learning import Learning
 from hil.lfd.plan import PhasePlan, process
 from hil.lfd.sensors import Sensors
@@ -61,6 +61,8 @@ class Program:
         self.positioners = {a: Positioner(self.positioning) for a in AXES}
         self.imitation: Imitation | None = None
         self.trajectory_states: list[tuple[float, float]] = []
+        self._inputs: InputImage | None = None
+        """This cycle's inputs (what the station says when a phase begins)."""
         self.magnet: bool | None = None
         """The magnet as last commanded; None until then: a bridge started while the station
         holds a workpiece (after a crash) leaves the magnet as it is."""
@@ -100,6 +102,7 @@ class Program:
     def step(self, inputs: InputImage, slot: int, commands: tuple[Command, ...] = ()
              ) -> OutputImage:
         self.log.slot = slot
+        self._inputs = inputs
         for command in commands:
             self._command(command, slot)
         running = self.supervisor.device_ok(inputs, slot)
@@ -178,7 +181,10 @@ class Program:
         imitation = Imitation(strategy, self.sensors, self.positioners, self.log, self.period,
                               max(1, round(self.cfg.z_time_s / self.period)),
                               self.cfg.move_timeout_s / self.period)
-        if self.magnet:  # resumed while carrying the workpiece: no new pick, Z up and go
+        held = workpiece_held(self._inputs) if self._inputs is not None else None
+        if self.magnet and held is False:
+            self.log("the magnet is on but the station reports no workpiece held: a new pick")
+        elif self.magnet:  # resumed while carrying the workpiece: no new pick, Z up and go
             imitation.step = Step.LIFT
             self.log("imitation resumed with the workpiece in the gripper: no new pick")
         return imitation
