@@ -42,4 +42,4 @@ test: $(STAMP) $(MYPY_LINKS)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 	$(MAKE) --no-print-directory vcan-vm
-	$(VENV)/bin/pytest
+	$(VENV)/bin/pytest --durations=15

@@ -23,7 +23,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -160,13 +160,16 @@ class CycleStats:
         self.lateness = Samples()
         self.io = Samples()
         self.work = Samples()
+        self.stages = StageTimes()
         self.cycles = 0
 
-    def report(self, schedule: Schedule, last: int | None = None) -> dict[str, float]:
+    def report(self, schedule: Schedule, last: int | None = None) -> dict[str, Any]:
         """The figures; percentiles over the newest ``last`` cycles (all kept: None). The
         maxima are of the whole run."""
         us = 1e6
         return {
+            "stages": self.stages.report(last),
+            "overruns_by_cause": dict(self.stages.overruns_by_cause),
             "cycles": self.cycles,
             "slots": schedule.slot,
             "skipped_slots": schedule.skipped,
@@ -180,6 +183,78 @@ class CycleStats:
             "cycle_p50_us": self.work.percentile(50, last) * us,
             "cycle_max_us": self.work.max * us,
         }
+
+
+STAGES = ("read", "step", "write", "journal", "publish", "hand-off")
+"""A cycle's stages in order; ``hand-off`` wakes the journal's and telemetry's threads."""
+IO_STAGES = ("read", "write")
+"""Stages that wait for the device: a long one with little CPU is the device (or the network,
+or the host while waiting: from inside they look the same)."""
+OFF_CPU = 0.5
+"""A stage whose thread CPU time is below this share of its wall time was not running."""
+
+
+class StageTimes:
+    """Wall and thread-CPU time of each stage, and the cause of each overrun.
+
+    ``enter(stage)`` closes the stage before it; ``end_cycle`` the last one. Both read
+    ``time.perf_counter`` and ``time.thread_time`` (about 0.1 us and 0.3 us here, under 5 us a
+    cycle for the six stages). An overrun is owed to the host when the cycle woke late by more
+    than its work took, or when its longest stage is one of the bridge's own and its thread ran
+    for less than ``OFF_CPU`` of it (the host took the CPU); to the device when that stage
+    waits for it (``read``, ``write``); else to that stage: the bridge's own work."""
+
+    def __init__(self) -> None:
+        self.wall = {name: Samples() for name in STAGES}
+        self.cpu = {name: Samples() for name in STAGES}
+        self.overruns_by_cause: dict[str, int] = {}
+        self._current: str | None = None
+        self._t0 = self._c0 = 0.0
+        self._cycle: dict[str, tuple[float, float]] = {}
+
+    def enter(self, name: str) -> None:
+        now, cpu = time.perf_counter(), time.thread_time()
+        self._close(now, cpu)
+        self._current, self._t0, self._c0 = name, now, cpu
+
+    def end_cycle(self) -> None:
+        self._close(time.perf_counter(), time.thread_time())
+        self._current = None
+
+    def _close(self, now: float, cpu: float) -> None:
+        name = self._current
+        if name is not None:
+            wall, used = now - self._t0, cpu - self._c0
+            self.wall[name].add(wall)
+            self.cpu[name].add(used)
+            self._cycle[name] = (wall, used)
+
+    def overrun(self, lateness: float) -> str:
+        """Count the cause of this cycle's overrun (see the class doc) and return it."""
+        cycle, self._cycle = self._cycle, {}
+        work = sum(wall for wall, _ in cycle.values())
+        if not cycle or lateness > work:
+            cause = "host"
+        else:
+            stage = max(cycle, key=lambda name: cycle[name][0])
+            wall, used = cycle[stage]
+            off_cpu = stage not in IO_STAGES and used < OFF_CPU * wall
+            cause = "host" if off_cpu else stage
+        self.overruns_by_cause[cause] = self.overruns_by_cause.get(cause, 0) + 1
+        return cause
+
+    def next_cycle(self) -> None:
+        self._cycle = {}
+
+    def report(self, last: int | None = None) -> dict[str, dict[str, float]]:
+        us = 1e6
+        return {name: {"wall_p50_us": self.wall[name].percentile(50, last) * us,
+                       "wall_p99_us": self.wall[name].percentile(99, last) * us,
+                       "wall_max_us": self.wall[name].max * us,
+                       "cpu_p50_us": self.cpu[name].percentile(50, last) * us,
+                       "cpu_p99_us": self.cpu[name].percentile(99, last) * us,
+                       "cpu_max_us": self.cpu[name].max * us}
+                for name in STAGES if self.wall[name].count}
 
 
 @dataclass(frozen=True)

@@ -341,6 +341,9 @@ def print_summary(summary: dict[str, Any], say: Callable[[str], None]) -> None:
         f"lateness p50 {s['lateness_p50_us']:.1f} us p99 {s['lateness_p99_us']:.1f} us "
         f"max {s['lateness_max_us']:.0f} us, I/O p50 {s['io_p50_us']:.0f} us "
         f"p99 {s['io_p99_us']:.0f} us")
+    if s.get("overruns_by_cause"):
+        say("overruns by cause: " + ", ".join(f"{cause} {n}" for cause, n in
+                                              sorted(s["overruns_by_cause"].items())))
     if "telemetry" in summary:
         t = summary["telemetry"]
         say(f"telemetry: {t['published']} samples published, {t['dropped']} dropped, "

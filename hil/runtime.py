@@ -153,6 +153,7 @@ class Runtime:
 
     def _stage(self, name: str, slot: int) -> None:
         self.stage = name
+        self.stats.stages.enter(name)
         if self.injection is not None:
             self.injection.at(name, slot * self.period, self.program.phase.name)
 
@@ -199,14 +200,21 @@ class Runtime:
         finally:
             self.stage = "idle"
             self.cycle_started = None
+        stats.stages.enter("hand-off")
         if self.telemetry is not None:
             self.telemetry.flush()
         if self.journal is not None:
             self.journal.flush()
+        stats.stages.end_cycle()
         end = clock.now()
         stats.work.add(end - start)
         stats.cycles += 1
+        overruns = schedule.overruns
         schedule.finish(end)
+        if schedule.overruns > overruns:
+            stats.stages.overrun(start - deadline)
+        else:
+            stats.stages.next_cycle()
         reason = self.watchdog.check(schedule, end - start)
         if reason is not None:
             self.pending.append(Fault(reason))

@@ -111,3 +111,47 @@ def test_runtime_skips_counts_and_trips_the_watchdog_in_virtual_time():
     # from the tripping cycle on, every valve output is off
     valves = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down")
     assert all(not any(o.bits[v] for v in valves) for o in device.written[13:])
+
+
+class FakeTimes:
+    """perf_counter and thread_time under the test's control."""
+
+    def __init__(self):
+        self.wall = 0.0
+        self.cpu = 0.0
+
+    def perf_counter(self):
+        return self.wall
+
+    def thread_time(self):
+        return self.cpu
+
+    def spend(self, wall, cpu):
+        self.wall += wall
+        self.cpu += cpu
+
+
+@pytest.mark.parametrize(("stage", "wall", "cpu", "lateness", "cause"), [
+    ("step", 0.012, 0.011, 0.0, "step"),        # the bridge's own work, on the CPU
+    ("step", 0.012, 0.001, 0.0, "host"),        # the step's thread did not run: the host
+    ("journal", 0.012, 0.0005, 0.0, "host"),
+    ("read", 0.012, 0.0001, 0.0, "read"),       # waiting for the device
+    ("write", 0.012, 0.0001, 0.0, "write"),
+    ("step", 0.002, 0.002, 0.011, "host"),      # woke 11 ms late: the wait, not the work
+])
+def test_an_overrun_is_owed_to_its_stage_or_to_the_host(monkeypatch, stage, wall, cpu,
+                                                        lateness, cause):
+    import hil.cycle as cycle_mod
+
+    fake = FakeTimes()
+    monkeypatch.setattr(cycle_mod, "time", fake)
+    times = cycle_mod.StageTimes()
+    for name in cycle_mod.STAGES:
+        times.enter(name)
+        fake.spend(wall, cpu) if name == stage else fake.spend(0.0001, 0.0001)
+    times.end_cycle()
+    assert times.overrun(lateness) == cause
+    assert times.overruns_by_cause == {cause: 1}
+    report = times.report()
+    assert report[stage]["wall_max_us"] == pytest.approx(wall * 1e6)
+    assert report[stage]["cpu_max_us"] == pytest.approx(cpu * 1e6)

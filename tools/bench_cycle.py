@@ -77,6 +77,58 @@ def runtime_loop(period: float, cycles: int) -> dict[str, Any]:
             "timer_slack_lowered": clock.timer_slack_lowered}
 
 
+def bare_loop(period: float, cycles: int, spin_s: float = 200e-6) -> dict[str, Any]:
+    """The least a sleep-then-spin loop can do: no objects, no calls but the clock's."""
+    clock, sleep = time.perf_counter, time.sleep
+    lateness: list[float] = []
+    first = clock() + period
+    for k in range(cycles):
+        deadline = first + k * period
+        remaining = deadline - clock() - spin_s
+        if remaining > 0:
+            sleep(remaining)
+        now = clock()
+        while now < deadline:
+            now = clock()
+        lateness.append(now - deadline)
+        work()
+    return {f"lateness_{k}": v for k, v in percentiles(lateness).items()}
+
+
+def full_runtime(period_ms: float, seconds: float) -> dict[str, Any]:
+    """The whole bridge on the real clock: the program, the in-process station (``sim-rt``),
+    the journal and telemetry threads, as ``hil run`` has them; its stage figures and the
+    causes of its overruns."""
+    import tempfile
+    from pathlib import Path
+
+    from hil_tools.station.in_process import RealTimeSimDevice
+
+    from hil.journal import Journal
+    from hil.lfd import Program
+    from hil.runtime import Runtime
+    from hil.telemetry import Telemetry
+
+    p = profile_mod.load(overrides=['station.device="sim-rt"', f"cycle.period_ms={period_ms}",
+                                    'lfd.demonstration="simulation"'])
+    device = RealTimeSimDevice(p)
+    device.configure()
+    device.activate()
+    program = Program(p)
+    telemetry = Telemetry(p.telemetry, "bench", {}, dict)
+    with tempfile.TemporaryDirectory(prefix="hil-bench-") as folder:
+        journal = Journal(Path(folder) / "journal.jsonl", p.path, p.document)
+        runtime = Runtime(program, device, RealClock(p.cycle.spin_s), journal=journal,
+                          telemetry=telemetry)
+        try:
+            report = runtime.run(seconds)
+        finally:
+            device.shutdown()
+            journal.close({})
+            telemetry.close()
+    return dict(report)
+
+
 def naive_loop(period: float, cycles: int) -> dict[str, Any]:
     lateness: list[float] = []
     starts: list[float] = []
@@ -239,7 +291,9 @@ def measure(quick: bool) -> dict[str, Any]:
         period = ms / 1000
         cycles = int(seconds / period)
         periods[f"{ms:g}ms"] = {"runtime": runtime_loop(period, cycles),
-                                "naive": naive_loop(period, cycles)}
+                                "bare": bare_loop(period, cycles),
+                                "naive": naive_loop(period, cycles),
+                                "bridge": full_runtime(ms, seconds / 2 if quick else seconds)}
     io = io_comparison(400 if quick else 4000)
     pub = publish_cost(0.010, int(seconds / 0.010))
     ten = periods["10ms"]
@@ -248,6 +302,10 @@ def measure(quick: bool) -> dict[str, Any]:
         "lateness_p99_us": ten["runtime"]["lateness_p99_us"],
         "lateness_max_us": ten["runtime"]["lateness_max_us"],
         "skipped_slots": ten["runtime"]["skipped_slots"],
+        "bare_lateness_p50_us": ten["bare"]["lateness_p50_us"],
+        "bridge_lateness_p50_us": ten["bridge"]["lateness_p50_us"],
+        "stages": ten["bridge"]["stages"],
+        "overruns_by_cause": ten["bridge"]["overruns_by_cause"],
         "naive_lateness_p50_us": ten["naive"]["lateness_p50_us"],
         "naive_lateness_p99_us": ten["naive"]["lateness_p99_us"],
         "period_error_pct": ten["runtime"]["period_error_pct"],
@@ -270,6 +328,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"  naive    lateness p50 {nv['lateness_p50_us']:8.1f} us  p99 "
               f"{nv['lateness_p99_us']:8.1f} us  max {nv['lateness_max_us']:9.1f} us  "
               f"           mean period error {nv['period_error_pct']:+.5f} %")
+        bare, br = p["bare"], p["bridge"]
+        print(f"  bare     lateness p50 {bare['lateness_p50_us']:8.1f} us  p99 "
+              f"{bare['lateness_p99_us']:8.1f} us  max {bare['lateness_max_us']:9.1f} us")
+        print(f"  bridge   lateness p50 {br['lateness_p50_us']:8.1f} us  p99 "
+              f"{br['lateness_p99_us']:8.1f} us  max {br['lateness_max_us']:9.1f} us  skipped "
+              f"{br['skipped_slots']}  overruns {br['overruns']} by cause "
+              f"{br['overruns_by_cause'] or '{}'}")
+        for stage, f in br["stages"].items():
+            print(f"    {stage:8s} wall p50 {f['wall_p50_us']:7.1f} p99 {f['wall_p99_us']:8.1f} "
+                  f"max {f['wall_max_us']:9.1f} us   cpu p50 {f['cpu_p50_us']:7.1f} p99 "
+                  f"{f['cpu_p99_us']:8.1f} max {f['cpu_max_us']:9.1f} us")
     print(f"S7 driver I/O per cycle: p50 {r['driver_io_p50_us']:.0f} us (p99 "
           f"{r['driver_io_p99_us']:.0f}); raw socket client p50 {r['raw_io_p50_us']:.0f} us "
           f"(p99 {r['raw_io_p99_us']:.0f}); ratio {r['io_ratio_vs_raw']:.2f} "
@@ -279,6 +348,10 @@ def run(args: argparse.Namespace) -> int:
           f"client ({'within' if r['pymodbus_ratio_vs_raw'] <= 1.3 else 'over'} 1.3x)")
     print(f"telemetry publish in the cycle: p50 {r['publish_p50_us']:.1f} us, p99 "
           f"{r['publish_p99_us']:.1f} us (target p50 < 10 us)")
+    ratio = r["lateness_p50_us"] / max(r["bare_lateness_p50_us"], 1e-3)
+    print(f"wake-up at 10 ms: runtime p50 {r['lateness_p50_us']:.1f} us against the bare loop's "
+          f"{r['bare_lateness_p50_us']:.1f} us: {ratio:.1f}x (target <= 2x); the whole bridge "
+          f"{r['bridge_lateness_p50_us']:.1f} us")
     print(f"targets at 10 ms: period error {abs(r['period_error_pct']):.5f} % "
           f"({'met' if abs(r['period_error_pct']) < 0.01 else 'MISSED'}), I/O ratio "
           f"{'met' if r['io_ratio_vs_raw'] <= 1.3 else 'MISSED'}, publish "

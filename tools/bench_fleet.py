@@ -10,6 +10,8 @@ runs, in this order, in the same invocation:
 2. N stations at once through one router, the watcher on that router;
 3. N stations at once on one router, the watcher on a second router linked to the first.
 
+``--quick`` runs the second only (a smoke test).
+
 Figures per run: stations completed (exit 0, DONE), samples delivered per second, state
 samples lost (percent), events and summaries lost (each must be 0), and each station's
 lateness p50/p99 and skipped slots next to the station alone. ``--json`` prints one object:
@@ -157,12 +159,14 @@ def one_run(label: str, count: int, out: Path, linked: bool) -> dict[str, Any]:
             "per_station": stations}
 
 
-def measure(count: int) -> dict[str, Any]:
+def measure(count: int, quick: bool = False) -> dict[str, Any]:
+    """``quick``: the one-router run alone (no baseline, no linked routers)."""
     with tempfile.TemporaryDirectory(prefix="hil-fleet-") as folder:
         out = Path(folder)
-        alone = one_run("alone", 1, out, linked=False)
-        fleet = [one_run("fleet", count, out, linked=False),
-                 one_run("linked", count, out, linked=True)]
+        alone = None if quick else one_run("alone", 1, out, linked=False)
+        fleet = [one_run("fleet", count, out, linked=False)]
+        if not quick:
+            fleet.append(one_run("linked", count, out, linked=True))
     return {"stations": count,
             "completed": min(r["completed"] for r in fleet),
             "events_lost": sum(r["events_lost"] for r in fleet),
@@ -177,9 +181,10 @@ def _median(values: list[Any]) -> float:
 
 
 def print_report(r: dict[str, Any]) -> None:
-    solo = r["alone"]["per_station"][0]
-    print(f"one station alone: lateness p50 {solo['lateness_p50_us']:.1f} us, p99 "
-          f"{solo['lateness_p99_us']:.1f} us, skipped slots {solo['skipped_slots']}")
+    if r["alone"] is not None:
+        solo = r["alone"]["per_station"][0]
+        print(f"one station alone: lateness p50 {solo['lateness_p50_us']:.1f} us, p99 "
+              f"{solo['lateness_p99_us']:.1f} us, skipped slots {solo['skipped_slots']}")
     for run in r["runs"]:
         per = run["per_station"]
         print(f"{run['stations']} stations, {run['topology']}: {run['completed']} completed, "
@@ -203,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
     count = args.stations
     if not 1 <= count <= 64:
         raise UserError(f"--stations {count}: expected 1 to 64")
-    r = measure(count)
+    r = measure(count, args.quick)
     if args.json:
         print(json.dumps(r, sort_keys=True))
     else:

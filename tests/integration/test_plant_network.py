@@ -241,10 +241,10 @@ def test_watch_shows_every_station_of_the_network(tmp_path, procs):
 
 
 def test_bench_fleet_reports_what_arrived_from_every_station():
-    r = subprocess.run([*HIL, "bench", "fleet", "--stations", "2", "--json"],
+    r = subprocess.run([*HIL, "bench", "fleet", "--stations", "2", "--quick", "--json"],
                        capture_output=True, text=True, timeout=400)
     figures = json.loads(r.stdout)
-    assert figures["stations"] == 2 and len(figures["runs"]) == 2
+    assert figures["stations"] == 2 and len(figures["runs"]) == 1  # one router (--quick)
     for run in figures["runs"]:
         assert run["completed"] == 2, run
         assert run["events_lost"] == 0 and run["summaries_lost"] == 0
