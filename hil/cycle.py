@@ -43,7 +43,9 @@ def lower_timer_slack(nanoseconds: int = 1) -> bool:
 class Clock(Protocol):
     def now(self) -> float: ...
 
-    def wait_until(self, deadline: float) -> None: ...
+    def wait_until(self, deadline: float) -> float:
+        """Return at ``deadline``; the time the deadline was seen to pass (the wake-up)."""
+        ...
 
 
 class RealClock:
@@ -58,13 +60,20 @@ class RealClock:
     def now(self) -> float:
         return time.perf_counter()
 
-    def wait_until(self, deadline: float) -> None:
+    def wait_until(self, deadline: float) -> float:
+        """Sleep, spin, and return the first reading at or after ``deadline``: the wake-up
+        stamped where it happens. Stamped by the caller after the return instead, it came
+        1.1-3.1 us later (p50, 300 cycles at 10 ms, CPython 3.11 on this machine) against
+        0.03 us inside the spin: the return from a function after a long spin is that slow
+        here, so the runtime reports both (``lateness``, and ``wake_return`` after it)."""
         clock = time.perf_counter
         remaining = deadline - clock() - self.spin_s
         if remaining > 0:
             time.sleep(remaining)
-        while clock() < deadline:
-            pass
+        now = clock()
+        while now < deadline:
+            now = clock()
+        return now
 
 
 class VirtualClock:
@@ -79,12 +88,13 @@ class VirtualClock:
     def now(self) -> float:
         return self.t
 
-    def wait_until(self, deadline: float) -> None:
+    def wait_until(self, deadline: float) -> float:
         if deadline > self.t:
             dt = deadline - self.t
             self.t = deadline
             if self.on_advance is not None:
                 self.on_advance(dt)
+        return self.t
 
 
 class Samples:
@@ -158,6 +168,8 @@ class CycleStats:
 
     def __init__(self) -> None:
         self.lateness = Samples()
+        self.wake_return = Samples()
+        """From the wake-up to the cycle's first line (the return from the wait)."""
         self.io = Samples()
         self.work = Samples()
         self.stages = StageTimes()
@@ -177,6 +189,8 @@ class CycleStats:
             "lateness_p50_us": self.lateness.percentile(50, last) * us,
             "lateness_p99_us": self.lateness.percentile(99, last) * us,
             "lateness_max_us": self.lateness.max * us,
+            "wake_return_p50_us": self.wake_return.percentile(50, last) * us,
+            "wake_return_p99_us": self.wake_return.percentile(99, last) * us,
             "io_p50_us": self.io.percentile(50, last) * us,
             "io_p99_us": self.io.percentile(99, last) * us,
             "io_max_us": self.io.max * us,

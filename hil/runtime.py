@@ -160,10 +160,11 @@ class Runtime:
     def _cycle(self) -> None:
         clock, schedule, stats = self.clock, self.schedule, self.stats
         deadline = schedule.deadline()
-        clock.wait_until(deadline)
+        woke = clock.wait_until(deadline)
         start = clock.now()
         self.cycle_started = time.monotonic()
-        stats.lateness.add(start - deadline)
+        stats.lateness.add(woke - deadline)
+        stats.wake_return.add(start - woke)
         slot = schedule.slot
         inputs: InputImage | None = None
         batch = Batch([], [], 0)

@@ -60,11 +60,12 @@ def runtime_loop(period: float, cycles: int) -> dict[str, Any]:
     clock = RealClock()
     schedule = Schedule(period, clock.now() + period)
     lateness: list[float] = []
+    returned: list[float] = []
     starts: list[float] = []
     while len(starts) < cycles:
         deadline = schedule.deadline()
-        clock.wait_until(deadline)
-        start = clock.now()
+        start = clock.wait_until(deadline)
+        returned.append(clock.now() - start)
         lateness.append(start - deadline)
         starts.append(start)
         work()
@@ -72,6 +73,7 @@ def runtime_loop(period: float, cycles: int) -> dict[str, Any]:
     # over slots, not cycles: a skipped slot is time the schedule kept, not a longer period
     mean_period = (starts[-1] - starts[0]) / (schedule.slot - 1)
     return {**{f"lateness_{k}": v for k, v in percentiles(lateness).items()},
+            "wake_return_p50_us": percentiles(returned)["p50_us"],
             "skipped_slots": schedule.skipped,
             "period_error_pct": (mean_period - period) / period * 100,
             "timer_slack_lowered": clock.timer_slack_lowered}
@@ -303,6 +305,7 @@ def measure(quick: bool) -> dict[str, Any]:
         "lateness_max_us": ten["runtime"]["lateness_max_us"],
         "skipped_slots": ten["runtime"]["skipped_slots"],
         "bare_lateness_p50_us": ten["bare"]["lateness_p50_us"],
+        "wake_return_p50_us": ten["runtime"]["wake_return_p50_us"],
         "bridge_lateness_p50_us": ten["bridge"]["lateness_p50_us"],
         "stages": ten["bridge"]["stages"],
         "overruns_by_cause": ten["bridge"]["overruns_by_cause"],
@@ -351,7 +354,8 @@ def run(args: argparse.Namespace) -> int:
     ratio = r["lateness_p50_us"] / max(r["bare_lateness_p50_us"], 1e-3)
     print(f"wake-up at 10 ms: runtime p50 {r['lateness_p50_us']:.1f} us against the bare loop's "
           f"{r['bare_lateness_p50_us']:.1f} us: {ratio:.1f}x (target <= 2x); the whole bridge "
-          f"{r['bridge_lateness_p50_us']:.1f} us")
+          f"{r['bridge_lateness_p50_us']:.1f} us; the return from the wait p50 "
+          f"{r['wake_return_p50_us']:.1f} us more")
     print(f"targets at 10 ms: period error {abs(r['period_error_pct']):.5f} % "
           f"({'met' if abs(r['period_error_pct']) < 0.01 else 'MISSED'}), I/O ratio "
           f"{'met' if r['io_ratio_vs_raw'] <= 1.3 else 'MISSED'}, publish "
