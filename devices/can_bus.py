@@ -4,8 +4,9 @@ Any python-can interface the profile names (socketcan on vcan0 or can0, socketca
 virtual, vendor adapters). Receive filters pass the station's two id ranges (0x180-0x1FF from
 the sensor nodes, 0x280-0x2FF from the valve terminal): in the kernel where the interface has
 filters (socketcan), in python-can otherwise. ``read`` drains what arrived without blocking and
-checks every frame's length and rolling counter and decodes it with cantools (a frame equal to
-the last one of its message is not decoded again); ``write`` sends the valve command and the
+checks every frame's length and rolling counter and decodes it with a decoder compiled once
+from cantools' database (``can_frames.Decoder``; a frame equal to the last one of its message
+is not decoded again); ``write`` sends the valve command and the
 heartbeat.
 
 What the driver reports as a device fault (the image comes back with ``ok`` False, so the
@@ -40,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import can
-from hil_devices.can_frames import DbcError, decode, load_dbc
+from hil_devices.can_frames import DbcError, Decoder, load_dbc
 from hil_devices.plugins import CanConfig
 
 from hil.contract import INPUT_BITS, MAGNET, OUTPUT_BITS
@@ -183,6 +184,7 @@ class CanDevice(Device):
                        for m in self.rx.values() if m.name not in TEST_BENCH}
         self.counters: dict[str, int] = {}
         self.by_name = {m.name: m for m in self.rx.values()}
+        self.decoders = {m.name: Decoder(m) for m in self.rx.values()}
         self._decoded: dict[str, bytearray] = {}
         self._changed = True
         self._last_image: InputImage | None = None
@@ -344,17 +346,11 @@ class CanDevice(Device):
         one decoded of its message is already known good)."""
         if data == self._decoded.get(name):
             return None
-        m = self.by_name[name]
-        values = decode(m, bytes(data))
-        for signal in m.signals:
-            v = values[signal.name]
-            low, high = signal.minimum, signal.maximum
-            if (low is not None and v < low) or (high is not None and v > high):
-                self.malformed += 1
-                self._decoded.pop(name, None)
-                return (f"frame 0x{m.frame_id:03X} {m.name}: {signal.name} {v:g} outside "
-                        f"[{'-inf' if low is None else f'{low:g}'}, "
-                        f"{'inf' if high is None else f'{high:g}'}]")
+        values, problem = self.decoders[name].decode(data)
+        if problem is not None:
+            self.malformed += 1
+            self._decoded.pop(name, None)
+            return problem
         self.values[name] = values
         self._decoded[name] = data
         self._changed = True

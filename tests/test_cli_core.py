@@ -134,6 +134,9 @@ def test_bench_can_json_has_the_documented_keys():
     assert r.returncode == 0, r.stderr
     figures = json.loads(r.stdout)
     assert isinstance(figures["rx_ratio_vs_raw"], float)
+    for rate in (350, 2000):
+        for baseline in ("raw", "decoding"):
+            assert figures[f"rx_ratio_vs_{baseline}_{rate}"] > 0
     # both clients of the hub got the same frames
     assert figures["driver_frames_per_s"] == pytest.approx(figures["raw_frames_per_s"], rel=0.05)
     assert figures["driver_frames_per_s"] > 500

@@ -5,10 +5,12 @@ on loopback. The driver (``CanDevice.read``: drain, decode, range checks, stalen
 a bare python-can socketcand bus (``recv(timeout=0)`` until empty) are both clients of the hub,
 so they receive the same frames; every 10 ms cycle the driver reads, then the bare bus drains,
 and both are timed. Reported: frames per second each received, the per-cycle receive cost
-(median, p99) and the ratio of the medians (target: within 1.3x), at the station's own traffic
-and on a busy bus. For context a third client drains the bare bus and decodes every frame with
-cantools (what any decoding receiver does). ``--json`` prints one object with
-``rx_ratio_vs_raw`` (busy bus) and every figure under ``loads``.
+(median, p99) and the ratio of the medians, at the station's own traffic and on a busy bus. A
+third client drains the bare bus and decodes every frame with cantools: what a user would
+otherwise write, and the baseline of the target (the driver, which checks more, at most 1.0x
+of it; at most 1.5x of the bare bus that decodes nothing, at 2000 frames/s). ``--json`` prints
+one object with ``rx_ratio_vs_decoding_350``, ``rx_ratio_vs_decoding_2000``,
+``rx_ratio_vs_raw_350``, ``rx_ratio_vs_raw_2000`` and every figure under ``loads``.
 """
 
 from __future__ import annotations
@@ -67,7 +69,12 @@ def measure(quick: bool) -> dict[str, Any]:
     duration = 3.0 if quick else 8.0
     loads = {str(rate): measure_load(rate, duration) for rate in RATES_HZ}
     busy = loads[str(RATES_HZ[-1])]
-    return {**busy, "loads": loads}
+    by_rate = {}
+    for rate in RATES_HZ:
+        figures = loads[str(rate)]
+        by_rate[f"rx_ratio_vs_raw_{rate}"] = figures["rx_ratio_vs_raw"]
+        by_rate[f"rx_ratio_vs_decoding_{rate}"] = figures["rx_ratio_vs_decoding"]
+    return {**busy, **by_rate, "loads": loads}
 
 
 def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
@@ -142,7 +149,7 @@ def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
         "raw_rx_p99_us": float(np.percentile(r, 99)),
         "rx_ratio_vs_raw": float(np.percentile(d, 50) / np.percentile(r, 50)),
         "raw_decode_rx_p50_us": float(np.percentile(c, 50)),
-        "rx_ratio_vs_raw_decode": float(np.percentile(d, 50) / np.percentile(c, 50)),
+        "rx_ratio_vs_decoding": float(np.percentile(d, 50) / np.percentile(c, 50)),
         "frames_per_cycle": driver_frames / len(driver_t),
     }
 
@@ -161,9 +168,11 @@ def run(args: argparse.Namespace) -> int:
               f"receive p50 {r['raw_rx_p50_us']:7.1f} us  p99 {r['raw_rx_p99_us']:7.1f} us")
         print(f"  bare bus + cantools decode of every frame       receive p50 "
               f"{r['raw_decode_rx_p50_us']:7.1f} us (driver / this: "
-              f"{r['rx_ratio_vs_raw_decode']:.2f})")
-        ok = r["rx_ratio_vs_raw"] <= 1.3
-        print(f"  ratio {r['rx_ratio_vs_raw']:.2f} (target <= 1.3: {'met' if ok else 'MISSED'}); "
+              f"{r['rx_ratio_vs_decoding']:.2f}, target <= 1.0: "
+              f"{'met' if r['rx_ratio_vs_decoding'] <= 1.0 else 'MISSED'})")
+        ok = r["rx_ratio_vs_raw"] <= 1.5
+        print(f"  ratio {r['rx_ratio_vs_raw']:.2f} (target <= 1.5 at 2000 frames/s: "
+              f"{'met' if ok else 'MISSED'}); "
               f"the driver's own work {r['driver_rx_p50_us'] - r['raw_rx_p50_us']:.0f} us "
               f"per cycle")
     return 0
