@@ -97,3 +97,14 @@ def test_an_unknown_device_is_named_with_the_registered_ones(tmp_path):
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     assert "key station.device: 'opcua' is not a registered one (can, modbus, sim, sim-rt)" in r.stderr
+
+
+def test_no_registered_subcommand_is_one_line_not_an_empty_choice(monkeypatch, capsys):
+    """A stale install (entry points of another version) leaves argparse nothing to choose
+    from; the user is told what to do instead."""
+    from hil import cli, plugins
+
+    monkeypatch.setattr(plugins, "commands", dict)
+    assert cli.main(["run"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no hil subcommands are registered" in err[0]
