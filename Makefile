@@ -38,15 +38,8 @@ MYPY_LINKS := .cache/mypy/hil_devices .cache/mypy/hil_tools
 .cache/mypy/hil_devices: | devices
 .cache/mypy/hil_tools: | tools
 
-# The vcan suite (in the QEMU guest where the kernel has no vcan) runs beside the host suite,
-# its output kept and printed after it; either failing fails the target. Both are built to pass
-# on a busy machine (the host suite passed beside two busy processes).
 test: $(STAMP) $(MYPY_LINKS)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
-	@mkdir -p .cache; \
-	$(MAKE) --no-print-directory vcan-vm > .cache/vcan-vm.log 2>&1 & guest=$$!; \
-	$(VENV)/bin/pytest --durations=15; host=$$?; \
-	wait $$guest; vcan=$$?; \
-	echo "--- the vcan suite (exit $$vcan) ---"; cat .cache/vcan-vm.log; \
-	test $$host -eq 0 && test $$vcan -eq 0
+	$(MAKE) --no-print-directory vcan-vm
+	$(VENV)/bin/pytest --durations=15
