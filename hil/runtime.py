@@ -18,6 +18,7 @@ events, never exceptions.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import threading
 import time
 import traceback
@@ -222,9 +223,10 @@ class Runtime:
 
     def _take_commands(self, slot: int) -> Batch:
         batch = self.inbox.take() if self.inbox is not None else Batch([], [], 0)
-        accepted = zip(batch.commands, batch.senders, strict=True)
-        for command, sender in list(accepted)[:MAX_REJECTION_EVENTS]:
-            self.event(slot, f"command from {sender}: {command.text}")
+        if batch.commands:  # the hot path builds nothing on the usual cycle without commands
+            accepted = zip(batch.commands, batch.senders, strict=True)
+            for command, sender in itertools.islice(accepted, MAX_REJECTION_EVENTS):
+                self.event(slot, f"command from {sender}: {command.text}")
         if self.pending:
             batch.commands[:0] = self.pending
             batch.senders[:0] = ["the runtime"] * len(self.pending)
