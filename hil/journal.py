@@ -22,6 +22,7 @@ precision, so reading them back gives the same doubles.
 from __future__ import annotations
 
 import json
+import time
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ from typing import IO, Any
 
 from hil.errors import UserError
 from hil.offcycle import OffCycleWorker
+from hil.recording import Recorder
 
 FORMAT = "ipan-hil journal 2"
 QUEUE = 65536
@@ -61,15 +63,19 @@ def unseal(line: str) -> dict[str, Any]:
 
 class Journal:
     def __init__(self, path: Path, profile_path: Path, document: dict[str, Any],
-                 taught: dict[str, Any] | None = None) -> None:
-        """``taught``: the shared trajectory the program was given (``hil.lfd.shared``)."""
+                 taught: dict[str, Any] | None = None, recorder: Recorder | None = None
+                 ) -> None:
+        """``taught``: the shared trajectory the program was given (``hil.lfd.shared``);
+        ``recorder``: where every cycle's record also goes, as written (MCAP, Foxglove)."""
         self.path = path
+        self.recorder = recorder
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             self._file: IO[bytes] = path.open("wb", buffering=0)
         except OSError as exc:
             raise UserError(f"{path}: cannot write the journal: {exc.strerror or exc}") from None
-        header = {"format": FORMAT, "profile_path": str(profile_path), "profile": document}
+        header = {"format": FORMAT, "profile_path": str(profile_path), "profile": document,
+                  "started_ns": time.time_ns() if recorder is None else recorder.started_ns}
         if taught is not None:
             header["taught"] = taught
         self._write(header)
@@ -80,7 +86,10 @@ class Journal:
             "journal", self._write, QUEUE, on_error=self._failed)
 
     def _write(self, record: dict[str, Any]) -> None:
-        self._file.write((seal(record) + "\n").encode())
+        line = seal(record)
+        self._file.write((line + "\n").encode())
+        if self.recorder is not None and "slot" in record:
+            self.recorder.log("journal", line, record["slot"])
 
     def _failed(self, record: dict[str, Any], exc: Exception) -> None:
         self.error = f"journal record {record.get('seq')}: {type(exc).__name__}: {exc}"

@@ -15,11 +15,13 @@ Measured before this existed: the journal's flush on the cycle thread took 12.4 
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 from collections.abc import Callable
 from typing import Generic, TypeVar
 
 T = TypeVar("T")
+WAIT_POLL_S = 0.0005
 IDLE_WAIT_S = 0.1
 """A worker also looks for work this often without being woken (items submitted outside a
 cycle, e.g. by another thread, are not stranded)."""
@@ -51,6 +53,16 @@ class OffCycleWorker(Generic[T]):
             return False
         self._queue.append(item)
         return True
+
+    def submit_waiting(self, item: T, timeout_s: float) -> bool:
+        """Queue one item, waiting (up to ``timeout_s``) while the queue is full: for a cycle
+        with no deadline to miss (virtual time), where a dropped item would be lost for
+        nothing. False (and counted) if there was still no room."""
+        deadline = time.monotonic() + timeout_s
+        while len(self._queue) >= self.capacity and time.monotonic() < deadline:
+            self._wake.set()
+            time.sleep(WAIT_POLL_S)
+        return self.submit(item)
 
     def wake(self) -> None:
         if self._queue:

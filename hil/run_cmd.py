@@ -33,6 +33,7 @@ from hil.lfd.shared import key as shared_key
 from hil.offcycle import Printer
 from hil.plugins import Opened, Started
 from hil.profile import Profile
+from hil.recording import DEFAULT_FOXGLOVE, Recorder, foxglove_address
 from hil.runtime import Runtime
 from hil.telemetry import Telemetry
 
@@ -56,6 +57,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--imitate-from", metavar="STATION",
                         help="imitate what STATION learned (its shared trajectory, from the "
                              "Zenoh network): HOME, then IMITATE, no demonstration")
+    parser.add_argument("--foxglove", nargs="?", const=DEFAULT_FOXGLOVE, metavar="HOST:PORT",
+                        help="serve the live Foxglove WebSocket view (default "
+                             f"{DEFAULT_FOXGLOVE}; port 0: one from the OS)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
 
@@ -165,6 +169,7 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
     say = Printer(quiet=args.quiet)
     started = Started()
     telemetry: Telemetry | None = None
+    recorder: Recorder | None = None
     device = None
     journal = None
     try:
@@ -183,17 +188,24 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
             raise UserError(f"{profile.path}: {exc}") from None
         inbox = Inbox(profile.axes)
         runtime_ref: dict[str, Runtime] = {}
+        recorder = Recorder(profile.station, profile.cycle.period_s, out / "run.mcap",
+                            live=None if args.foxglove is None else foxglove_address(
+                                args.foxglove, profile.telemetry.insecure),
+                            metadata={"profile_path": str(profile.path),
+                                      "profile": json.dumps(profile.document)})
         if profile.telemetry.enabled:
             telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
                                   lambda: runtime_ref["rt"].status if "rt" in runtime_ref
-                                  else {}, inbox, profile_mod.schema(), profile.folder)
+                                  else {}, inbox, profile_mod.schema(), profile.folder,
+                                  recorder, wait_when_full=opened.clock is not None)
         shared = None
         if args.imitate_from:
             shared = fetch_taught(telemetry, profile, args.imitate_from)
         program = Program(profile, None if shared is None else
                           taught_from(shared, profile.lfd.names, profile.axes,
                                       args.imitate_from))
-        journal = Journal(out / "journal.jsonl", profile.path, profile.document, shared)
+        journal = Journal(out / "journal.jsonl", profile.path, profile.document, shared,
+                          recorder)
         runtime = Runtime(program, device, opened.clock or RealClock(profile.cycle.spin_s),
                           journal=journal, telemetry=telemetry, inbox=inbox, progress=say,
                           injection=injection)
@@ -207,6 +219,8 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
             say(f"telemetry: hil/{profile.station}/** ({profile.telemetry.mode} on {endpoints})")
             if telemetry.insecure is not None:
                 print(f"hil run: warning: {telemetry.insecure}", file=sys.stderr, flush=True)
+        if recorder.live_url is not None:
+            say(f"foxglove: {recorder.live_url} (hil/{profile.station}/*)")
         try:
             stats = runtime.run(args.timeout)
         finally:
@@ -216,7 +230,8 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
         journal.close({"phase": program.phase.name, "fault": program.fault,
                        "crashed": runtime.crashed})
         report(args, out, program, runtime, stats, telemetry, say)
-        say(f"journal: {out / 'journal.jsonl'} ({journal.seq} cycles)")
+        say(f"journal: {out / 'journal.jsonl'} ({journal.seq} cycles); recording: "
+            f"{out / 'run.mcap'}")
     finally:
         if device is not None:
             device.shutdown()
@@ -224,6 +239,8 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
             journal.close({"ended": "by an error in hil run"})
         if telemetry is not None:
             telemetry.close()
+        if recorder is not None:
+            recorder.close()
         started.stop()
         say.close()
     return outcome(runtime, program, args.timeout, out)

@@ -50,6 +50,7 @@ from hil.commands import MAX_COMMAND_BYTES, Inbox
 from hil.errors import UserError
 from hil.offcycle import OffCycleWorker
 from hil.profile import TelemetryConfig
+from hil.recording import Recorder
 
 Encoder = Callable[[Any], dict[str, Any]]
 KINDS = ("state", "stats", "event", "summary")
@@ -57,6 +58,8 @@ RESERVE = 65536
 """Room beyond ``telemetry.queue`` for events, stats and the summary (never pushed out by
 state samples)."""
 CONFIRM_TIMEOUT_S = 2.0
+FULL_WAIT_S = 5.0
+"""How long a publish with ``wait_when_full`` waits for room before it drops the sample."""
 LINK_CHECK_S = 0.5
 """How often the publisher asks whether it still reaches a router (with ``connect`` set)."""
 LINGER_S = 0.2
@@ -121,9 +124,16 @@ def listening_locators(session: zenoh.Session, mode: str) -> list[str]:
 class Telemetry:
     def __init__(self, config: TelemetryConfig, station: str, profile_json: dict[str, Any],
                  status: Callable[[], dict[str, Any]], inbox: Inbox | None = None,
-                 profile_schema: dict[str, Any] | None = None, base: Path = Path(".")) -> None:
-        """``base``: the profile's folder (files named in ``[telemetry.auth]`` and ``.tls``)."""
+                 profile_schema: dict[str, Any] | None = None, base: Path = Path("."),
+                 recorder: Recorder | None = None, wait_when_full: bool = False) -> None:
+        """``base``: the profile's folder (files named in ``[telemetry.auth]`` and ``.tls``);
+        ``recorder``: where every sample also goes, as sent (MCAP, Foxglove);
+        ``wait_when_full``: a full queue makes ``publish`` wait instead of dropping the
+        sample (a virtual run: no deadline to miss, and the recording should have every
+        state sample)."""
         self.config = config
+        self.recorder = recorder
+        self.wait_when_full = wait_when_full
         self.prefix = f"hil/{station}"
         self.published = 0
         self.put_errors = 0
@@ -210,7 +220,11 @@ class Telemetry:
         with self._lock:
             seq = self._seq.get(kind, 0)
             self._seq[kind] = seq + 1
-            self._worker.submit((kind, seq, payload, encode), important=kind != "state")
+            item = (kind, seq, payload, encode)
+            if self.wait_when_full:
+                self._worker.submit_waiting(item, FULL_WAIT_S)
+            else:
+                self._worker.submit(item, important=kind != "state")
 
     def flush(self) -> None:
         """Let the publisher thread send what is queued (call when the cycle's work is done)."""
@@ -220,8 +234,12 @@ class Telemetry:
         kind, seq, payload, encode = item
         message = encode(payload) if encode is not None else payload
         message["seq"] = seq
+        text = json.dumps(message, separators=(",", ":"))
+        if self.recorder is not None:
+            slot = message.get("slot")
+            self.recorder.log(kind, text, slot if isinstance(slot, int) else None)
         try:
-            self._publishers[kind].put(json.dumps(message, separators=(",", ":")))
+            self._publishers[kind].put(text)
             self.published += 1
         except zenoh.ZError:
             self.put_errors += 1
