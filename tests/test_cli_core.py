@@ -127,6 +127,8 @@ def test_bench_cycle_json_has_the_documented_keys():
     assert 0 <= figures["driver_faults"] <= 5  # counted; a host stall may cost one
     assert figures["pymodbus_ratio_vs_raw"] > 0
     assert set(figures["periods"]) == {"2ms", "10ms"}
+    assert figures["foxglove_messages"] > 0  # the bench's viewer really received the stream
+    assert figures["foxglove_ratio"] > 0
 
 
 def test_bench_can_json_has_the_documented_keys():

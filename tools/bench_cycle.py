@@ -97,10 +97,11 @@ def bare_loop(period: float, cycles: int, spin_s: float = 200e-6) -> dict[str, A
     return {f"lateness_{k}": v for k, v in percentiles(lateness).items()}
 
 
-def full_runtime(period_ms: float, seconds: float) -> dict[str, Any]:
+def full_runtime(period_ms: float, seconds: float, foxglove: bool = False) -> dict[str, Any]:
     """The whole bridge on the real clock: the program, the in-process station (``sim-rt``),
     the journal and telemetry threads, as ``hil run`` has them; its stage figures and the
-    causes of its overruns."""
+    causes of its overruns. ``foxglove``: also the live Foxglove server, with a WebSocket
+    client subscribed to every channel and reading all it is sent."""
     import tempfile
     from pathlib import Path
 
@@ -108,6 +109,7 @@ def full_runtime(period_ms: float, seconds: float) -> dict[str, Any]:
 
     from hil.journal import Journal
     from hil.lfd import Program
+    from hil.recording import Recorder
     from hil.runtime import Runtime
     from hil.telemetry import Telemetry
 
@@ -117,18 +119,64 @@ def full_runtime(period_ms: float, seconds: float) -> dict[str, Any]:
     device.configure()
     device.activate()
     program = Program(p)
-    telemetry = Telemetry(p.telemetry, "bench", {}, dict)
+    recorder = Recorder("bench", p.cycle.period_s, None, live=("127.0.0.1", 0)) if foxglove \
+        else None
+    client = None if recorder is None else FoxgloveClient(recorder.live_url or "")
+    telemetry = Telemetry(p.telemetry, "bench", {}, dict, recorder=recorder)
     with tempfile.TemporaryDirectory(prefix="hil-bench-") as folder:
-        journal = Journal(Path(folder) / "journal.jsonl", p.path, p.document)
+        journal = Journal(Path(folder) / "journal.jsonl", p.path, p.document,
+                          recorder=recorder)
         runtime = Runtime(program, device, RealClock(p.cycle.spin_s), journal=journal,
                           telemetry=telemetry)
         try:
-            report = runtime.run(seconds)
+            report = dict(runtime.run(seconds))
         finally:
             device.shutdown()
             journal.close({})
             telemetry.close()
-    return dict(report)
+            if client is not None:
+                report["foxglove_messages"] = client.close()
+            if recorder is not None:
+                recorder.close()
+    return report
+
+
+class FoxgloveClient:
+    """A viewer of the live Foxglove view, in a thread: subscribes to every channel it is
+    advertised and counts the message frames it receives."""
+
+    def __init__(self, url: str) -> None:
+        import threading
+
+        from websockets.sync.client import connect
+
+        self.received = 0
+        self._ws = connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=10)
+        self._thread = threading.Thread(target=self._read, name="foxglove-client",
+                                        daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        subscribed = 0
+        try:
+            for frame in self._ws:
+                if isinstance(frame, bytes):
+                    self.received += 1
+                elif json.loads(frame).get("op") == "advertise":
+                    channels = json.loads(frame)["channels"]
+                    self._ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": subscribed + i, "channelId": c["id"]}
+                        for i, c in enumerate(channels)]}))
+                    subscribed += len(channels)
+        except ConnectionClosed:
+            return
+
+    def close(self) -> int:
+        self._ws.close()
+        self._thread.join(5)
+        return self.received
 
 
 def naive_loop(period: float, cycles: int) -> dict[str, Any]:
@@ -296,6 +344,7 @@ def measure(quick: bool) -> dict[str, Any]:
                                 "bare": bare_loop(period, cycles),
                                 "naive": naive_loop(period, cycles),
                                 "bridge": full_runtime(ms, seconds / 2 if quick else seconds)}
+    with_foxglove = full_runtime(10.0, seconds / 2 if quick else seconds, foxglove=True)
     io = io_comparison(400 if quick else 4000)
     pub = publish_cost(0.010, int(seconds / 0.010))
     ten = periods["10ms"]
@@ -307,6 +356,11 @@ def measure(quick: bool) -> dict[str, Any]:
         "bare_lateness_p50_us": ten["bare"]["lateness_p50_us"],
         "wake_return_p50_us": ten["runtime"]["wake_return_p50_us"],
         "bridge_lateness_p50_us": ten["bridge"]["lateness_p50_us"],
+        "foxglove_lateness_p50_us": with_foxglove["lateness_p50_us"],
+        "foxglove_wakeup_p50_us": wakeup(with_foxglove),
+        "bridge_wakeup_p50_us": wakeup(ten["bridge"]),
+        "foxglove_ratio": wakeup(with_foxglove) / max(wakeup(ten["bridge"]), 1e-3),
+        "foxglove_messages": with_foxglove["foxglove_messages"],
         "stages": ten["bridge"]["stages"],
         "overruns_by_cause": ten["bridge"]["overruns_by_cause"],
         "naive_lateness_p50_us": ten["naive"]["lateness_p50_us"],
@@ -315,6 +369,12 @@ def measure(quick: bool) -> dict[str, Any]:
         "naive_period_error_pct": ten["naive"]["period_error_pct"],
         **io, **pub, "periods": periods,
     }
+
+
+def wakeup(report: dict[str, Any]) -> float:
+    """p50 of how late the cycle's own code starts: the wait's lateness (about 0 with the
+    spin) plus the return from the wait, where another thread holding the GIL shows."""
+    return float(report["lateness_p50_us"] + report["wake_return_p50_us"])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -356,6 +416,12 @@ def run(args: argparse.Namespace) -> int:
           f"{r['bare_lateness_p50_us']:.1f} us: {ratio:.1f}x (target <= 2x); the whole bridge "
           f"{r['bridge_lateness_p50_us']:.1f} us; the return from the wait p50 "
           f"{r['wake_return_p50_us']:.1f} us more")
+    print(f"the bridge with the live Foxglove view (a client subscribed to every channel, "
+          f"{r['foxglove_messages']} messages received): lateness p50 "
+          f"{r['foxglove_lateness_p50_us']:.1f} us against {r['bridge_lateness_p50_us']:.1f} "
+          f"us without it; with the return from the wait {r['foxglove_wakeup_p50_us']:.1f} us "
+          f"against {r['bridge_wakeup_p50_us']:.1f} us: {r['foxglove_ratio']:.2f}x "
+          f"(target <= 1.2x)")
     print(f"targets at 10 ms: period error {abs(r['period_error_pct']):.5f} % "
           f"({'met' if abs(r['period_error_pct']) < 0.01 else 'MISSED'}), I/O ratio "
           f"{'met' if r['io_ratio_vs_raw'] <= 1.3 else 'MISSED'}, publish "

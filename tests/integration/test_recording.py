@@ -123,7 +123,8 @@ def test_the_live_foxglove_view_advertises_and_streams_the_state(tmp_path, procs
         validator = jsonschema.Draft202012Validator(json.loads(state["schema"]))
         ws.send(json.dumps({"op": "subscribe",
                             "subscriptions": [{"id": 7, "channelId": state["id"]}]}))
-        slots = []
+        slots: list[int] = []
+        epochs: set[int] = set()
         for _ in range(200):
             frame = ws.recv(timeout=10)
             if not isinstance(frame, bytes):
@@ -133,8 +134,10 @@ def test_the_live_foxglove_view_advertises_and_streams_the_state(tmp_path, procs
             sample = json.loads(frame[13:])
             validator.validate(sample)
             slots.append(sample["slot"])
+            epochs.add(log_time - sample["slot"] * PERIOD_NS)  # the slot clock: one start
             if len(slots) == 10:
                 break
     assert len(slots) == 10 and slots == sorted(slots) and len(set(slots)) == 10
+    assert len(epochs) == 1
     bridge.popen.send_signal(2)
     assert bridge.popen.wait(MARGIN_S) == 130
