@@ -11,6 +11,9 @@ The commands (their text is also how the journal keeps them):
     resume           leave HOLD: home, then the interrupted phase
     stop             end the process; the outputs go to the safe state
     target x=MM      closed-loop imitation: a new goal for the axis, 0 <= MM <= its length
+    jog x+           teleoperation from the HMI: push the axis (x+, x-, y+, y-) as the
+                     joystick does, for ``lfd.jog_timeout_ms`` unless repeated (``hil.lfd.jog``)
+    jog off          let go
 
 Faults the runtime raises itself (its watchdog, an exception in a cycle) reach the program as
 ``Fault`` and are journaled as ``fault <reason>``; the network cannot send them.
@@ -26,7 +29,8 @@ from dataclasses import dataclass, field
 
 MAX_COMMAND_BYTES = 256
 QUOTE_CHARS = 40
-USAGE = "resume, stop, target x=MM, target y=MM"
+USAGE = "resume, stop, target x=MM, target y=MM, jog x+|x-|y+|y-|off"
+JOG_DIRECTIONS = {"+": 1, "-": -1}
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,19 @@ class Target:
 
 
 @dataclass(frozen=True)
+class Jog:
+    axis: str | None
+    """None: let go."""
+    direction: int = 0
+
+    @property
+    def text(self) -> str:
+        if self.axis is None:
+            return "jog off"
+        return f"jog {self.axis}{'+' if self.direction > 0 else '-'}"
+
+
+@dataclass(frozen=True)
 class Fault:
     reason: str
 
@@ -62,7 +79,7 @@ class Fault:
         return f"fault {self.reason}"
 
 
-Command = Resume | Stop | Target | Fault
+Command = Resume | Stop | Target | Jog | Fault
 
 
 class CommandError(ValueError):
@@ -97,6 +114,8 @@ def parse(payload: bytes | str, lengths: Mapping[str, float], *,
         return Resume() if word == "resume" else Stop()
     if word == "target":
         return _target(text, arg, lengths)
+    if word == "jog":
+        return _jog(text, arg, lengths)
     if word == "fault" and internal:
         return Fault(arg or "runtime fault")
     raise CommandError(f"{quote(text)}: unknown command (one of: {USAGE})")
@@ -116,6 +135,15 @@ def _target(text: str, arg: str, lengths: Mapping[str, float]) -> Target:
     if not math.isfinite(mm) or not 0.0 <= mm <= length:
         raise CommandError(f"{quote(text)}: {axis} {value} mm is outside 0..{length:g} mm")
     return Target(axis, mm)
+
+
+def _jog(text: str, arg: str, lengths: Mapping[str, float]) -> Jog:
+    if arg == "off":
+        return Jog(None)
+    axis, sign = arg[:-1], arg[-1:]
+    if axis not in lengths or sign not in JOG_DIRECTIONS:
+        raise CommandError(f"{quote(text)}: expected jog x+, x-, y+, y- or off")
+    return Jog(axis, JOG_DIRECTIONS[sign])
 
 
 @dataclass(frozen=True)

@@ -218,6 +218,8 @@ class LfdConfig(Table):
     home_timeout_ms: Annotated[float, Range(1)] = 10000.0
     """HOME must end within this (a FAULT otherwise)."""
     z_time_ms: Annotated[float, Range(0)] = 300.0
+    jog_timeout_ms: Annotated[float, Range(10, 5000)] = 300.0
+    """A jog from the HMI ends when no refresh of it arrives within this (a lost link)."""
 
     @property
     def names(self) -> dict[str, list[str]]:
@@ -244,6 +246,7 @@ class LfdConfig(Table):
     min_pulse_s = Seconds("min_pulse_ms")
     max_pulse_s = Seconds("max_pulse_ms")
     home_timeout_s = Seconds("home_timeout_ms")
+    jog_timeout_s = Seconds("jog_timeout_ms")
 
 
 ENDPOINT_PROTOCOLS = ("tcp/", "udp/", "unixsock-stream/", "quic/", "tls/")

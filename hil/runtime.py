@@ -25,7 +25,7 @@ import traceback
 from collections.abc import Callable
 from typing import Any, Protocol
 
-from hil.commands import Batch, Command, Fault, Inbox, Resume, Stop
+from hil.commands import Batch, Command, Fault, Inbox, Jog, Resume, Stop
 from hil.contract import Phase, safe_image
 from hil.cycle import Clock, CycleStats, Samples, Schedule, Watchdog, WatchdogConfig
 from hil.fault_injection import Injection
@@ -226,7 +226,8 @@ class Runtime:
         if batch.commands:  # the hot path builds nothing on the usual cycle without commands
             accepted = zip(batch.commands, batch.senders, strict=True)
             for command, sender in itertools.islice(accepted, MAX_REJECTION_EVENTS):
-                self.event(slot, f"command from {sender}: {command.text}")
+                if not isinstance(command, Jog):  # repeated while held: the program says
+                    self.event(slot, f"command from {sender}: {command.text}")  # what it did
         if self.pending:
             batch.commands[:0] = self.pending
             batch.senders[:0] = ["the runtime"] * len(self.pending)

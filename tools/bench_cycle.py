@@ -149,9 +149,11 @@ class FoxgloveClient:
         import threading
 
         from websockets.sync.client import connect
+        from websockets.typing import Subprotocol
 
         self.received = 0
-        self._ws = connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=10)
+        self._ws = connect(url, subprotocols=[Subprotocol("foxglove.sdk.v1")],
+                           open_timeout=10)
         self._thread = threading.Thread(target=self._read, name="foxglove-client",
                                         daemon=True)
         self._thread.start()

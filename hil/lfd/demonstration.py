@@ -1,15 +1,17 @@
 """Demonstration: teleoperated strokes, one Refresh each, or the paper's simulated sequence.
 
-Teleoperation: the joystick bits drive the axis's valve through the bridge. A stroke starts
-when the tutor pushes towards the far end (OUT); when the tutor lets go and the axis stands
-still, the reading is one Refresh of the first cell (or an aborted stroke, below half the axis;
-or none, if it never left home); then the axis has to come back home (BACK) before the next.
+Teleoperation: the joystick bits (or the HMI's jog, ``hil.lfd.jog``) drive the axis's valve
+through the bridge. A stroke starts when the tutor pushes towards the far end (OUT); when the
+tutor lets go and the axis stands still, the reading is one Refresh of the first cell (or an
+aborted stroke, below half the axis; or none, if it never left home); then the axis has to come
+back home (BACK) before the next.
 """
 
 from __future__ import annotations
 
 import enum
 
+from hil.lfd.jog import PageJog
 from hil.lfd.learning import Learning, Stroke
 from hil.lfd.sensors import Sensors
 from hil.lfd.steps import EventSink, Failed, Next, Outcome, Tick, valves
@@ -27,8 +29,10 @@ class StrokeState(enum.Enum):
 
 class Teleoperation:
     def __init__(self, cfg: LfdConfig, sensors: Sensors, learning: Learning,
-                 log: EventSink) -> None:
+                 log: EventSink, jog: PageJog) -> None:
+        """``jog``: the HMI's stand-in for the joystick (``hil.lfd.jog``)."""
         self.cfg = cfg
+        self.jog = jog
         self.sensors = sensors
         self.learning = learning
         self.log = log
@@ -41,7 +45,8 @@ class Teleoperation:
 
     def step(self, axis: str, tick: Tick, bits: dict[str, bool]) -> Outcome:
         inputs = tick.inputs
-        plus, minus = inputs.bits[f"joystick_{axis}_plus"], inputs.bits[f"joystick_{axis}_minus"]
+        plus, minus = self.jog.drive(axis, tick.slot, inputs.bits[f"joystick_{axis}_plus"],
+                                     inputs.bits[f"joystick_{axis}_minus"])
         valves(bits, axis, int(plus) - int(minus))
         outcome = self._track(axis, plus, minus, inputs.bits[f"{axis}_at_min"])
         if outcome is None and self.state is StrokeState.ARMED:

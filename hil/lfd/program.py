@@ -8,13 +8,14 @@ from dataclasses import asdict
 from typing import Any
 
 from hil.axis import Positioner, PositionerConfig
-from hil.commands import Command, Fault, Resume, Stop, Target
+from hil.commands import Command, Fault, Jog, Resume, Stop, Target
 from hil.contract import AXES, MAGNET, Phase, safe_bits
 from hil.image import InputImage, OutputImage
 from hil.lfd.demonstration import Simulation, Teleoperation
 from hil.lfd.gripper import Step
 from hil.lfd.homing import Homing
 from hil.lfd.imitation import Imitation, workpiece_held
+from hil.lfd.jog import PageJog
 from hil.lfd.learning import Learning
 from hil.lfd.plan import PhasePlan, process
 from hil.lfd.sensors import Sensors
@@ -25,6 +26,9 @@ from hil.lfd.targets import ClosedLoop, Replay, State, TargetStrategy
 from hil.lfd.view import ProgramView
 from hil.net import classify
 from hil.profile import Profile
+
+DEMONSTRATED = {Phase.DEMO_X: "x", Phase.DEMO_Y: "y"}
+"""The axis each teleoperated phase demonstrates."""
 
 
 class Program:
@@ -51,7 +55,9 @@ class Program:
             self.learning.patterns = {a: list(taught.patterns[a]) for a in AXES}
             for a in AXES:
                 self.learning.cascades[a].outputs = list(taught.history[a][-1])
-        self.teleoperation = Teleoperation(cfg, self.sensors, self.learning, self.log)
+        self.jog = PageJog(max(1, round(cfg.jog_timeout_s / period)), self.log)
+        self.teleoperation = Teleoperation(cfg, self.sensors, self.learning, self.log,
+                                           self.jog)
         self.simulation = Simulation(cfg, self.learning, self.log)
         self.homing = Homing(self.sensors, period, cfg.home_timeout_s)
         self.positioning = PositionerConfig(
@@ -153,6 +159,12 @@ class Program:
                 self.imitation is not None else None
             self.log(strategy.retarget(command) if strategy is not None
                      else f"{command.text}: ignored: no imitation is running")
+        elif isinstance(command, Jog):
+            axis = DEMONSTRATED.get(self.phase)
+            inputs = self._inputs
+            held = axis is not None and inputs is not None and (
+                inputs.bits[f"joystick_{axis}_plus"] or inputs.bits[f"joystick_{axis}_minus"])
+            self.jog.command(command, slot, axis, held)
         elif isinstance(command, Fault):
             self.supervisor.enter_fault(command.reason, slot)
 
@@ -164,6 +176,7 @@ class Program:
 
     def _next(self, slot: int) -> None:
         phase = self.plan.next(slot)
+        self.jog.leave()
         self.teleoperation.arm()
         if phase is Phase.IMITATE:
             self.imitation = self._start_imitation()

@@ -79,6 +79,8 @@ class PlantConfig(Table):
 
 
 class TutorConfig(Table):
+    present: bool = True
+    """false: nobody at the joystick (the demonstration comes from the HMI's jog buttons)."""
     aim_sigma_mm: Annotated[float, Range(0)] = 6.0
     reaction_ms: Annotated[float, Range(0)] = 60.0
     pause_ms: Annotated[float, Range(0)] = 150.0

@@ -42,6 +42,8 @@ class Tutor:
             j.y_plus, j.y_minus = plus, minus
 
     def step(self, phase: int) -> None:
+        if not self.cfg.present:
+            return
         dt = self.plant.cfg.step_s
         wanted = {int(Phase.DEMO_X): "x", int(Phase.DEMO_Y): "y"}.get(phase, "")
         if wanted != self.axis:
