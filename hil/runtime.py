@@ -66,6 +66,9 @@ class CycleProgram(Protocol):
     @property
     def events(self) -> list[tuple[int, str]]: ...
 
+    trajectory_states: list[tuple[float, float]]
+    """The transition states being imitated (empty before the imitation)."""
+
     def step(self, inputs: InputImage, slot: int, commands: tuple[Command, ...] = ()
              ) -> OutputImage: ...
 
@@ -296,17 +299,17 @@ class Runtime:
         self._report_events()
         if slot % self.state_every == 0 and self.telemetry is not None:
             t0 = time.perf_counter()
-            self.telemetry.publish("state", (program.view(), inputs.ok, outputs.bits),
+            self.telemetry.publish("state", (program.view(), inputs, outputs.bits),
                                    self._encode_state)
             self.publish_cost.add(time.perf_counter() - t0)
         if slot % self.stats_every == 0:
             self._publish_stats()
 
-    def _encode_state(self, sample: tuple[ProgramView, bool, dict[str, bool]]
+    def _encode_state(self, sample: tuple[ProgramView, InputImage, dict[str, bool]]
                       ) -> dict[str, Any]:
         """Runs on the publisher thread."""
-        view, ok, bits = sample
-        return view.to_json(self.period, ok, bits)
+        view, inputs, bits = sample
+        return view.to_json(self.period, inputs, bits)
 
     def _publish_stats(self) -> None:
         """Once a second: the report is built on the publisher's thread, not the cycle's."""
@@ -332,6 +335,7 @@ class Runtime:
         report["commands_dropped"] = self.commands_dropped
         report["phase"] = self.program.phase.name
         report["fault"] = self.program.fault
+        report["transition_states_mm"] = self.program.trajectory_states
         if self.crashed is not None:
             report["crashed"] = self.crashed
         self.status = report

@@ -39,7 +39,7 @@ def test_good_commands(payload, command):
     (b"target", "'target': expected target x=MM or target y=MM"),
     (b"", "an empty command"),
     (b"   ", "an empty command"),
-    (b"fault boom", "'fault boom': unknown command (one of: resume, stop, target x=MM, target y=MM)"),
+    (b"fault boom", "'fault boom': unknown command (one of: resume, stop, target x=MM, target y=MM, jog x+|x-|y+|y-|off)"),
     (b"resume now", "'resume now': unknown command"),
     (b"\xff\xfe", "2 bytes ff fe: not UTF-8 text"),
     (b"stop\x00", "'stop\\x00': contains control characters"),

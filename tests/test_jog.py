@@ -119,7 +119,7 @@ def test_the_whole_demonstration_by_jog_learns_as_the_joystick_does():
 
 def test_letting_go_stops_the_valve_in_the_same_cycle():
     pilot = Pilot()
-    program, watching = run(pilot, max_s=30.0)
+    _, watching = run(pilot, max_s=30.0)
     assert pilot.released_at
     for slot in pilot.released_at:
         before, at = watching.written[slot - 1], watching.written[slot]

@@ -62,6 +62,16 @@ class Learning:
         self.patterns[axis].append(pattern)
         return outputs
 
+    def strokes_expected(self) -> int:
+        """How many full strokes (pattern 1) a cascade takes from 0 until uE_Signaled: the
+        "about N" the HMI tells the tutor (shorter strokes take more)."""
+        cascade = self.cascade("x")
+        for n in range(1, self.cfg.max_strokes + 1):
+            cascade.step(1.0)
+            if cascade.has_learned(1.0, self.cfg.learned_tolerance):
+                return n
+        return self.cfg.max_strokes
+
     def learned(self, axis: str, pattern: float) -> bool:
         """uE_Signaled: every cell within ``learned_tolerance`` of the pattern and still."""
         return self.cascades[axis].has_learned(pattern, self.cfg.learned_tolerance)

@@ -55,6 +55,7 @@ class Program:
             self.learning.patterns = {a: list(taught.patterns[a]) for a in AXES}
             for a in AXES:
                 self.learning.cascades[a].outputs = list(taught.history[a][-1])
+        self.strokes_expected = self.learning.strokes_expected()
         self.jog = PageJog(max(1, round(cfg.jog_timeout_s / period)), self.log)
         self.teleoperation = Teleoperation(cfg, self.sensors, self.learning, self.log,
                                            self.jog)
@@ -142,9 +143,14 @@ class Program:
     def view(self) -> ProgramView:
         """What the program publishes this cycle: references, encoded off the cycle."""
         cx, cy = self.learning.cascades["x"], self.learning.cascades["y"]
+        im = self.imitation
         return ProgramView(self.log.slot, self.phase.name, self.fault,
                            self.sensors.positions["x"], self.sensors.positions["y"],
-                           cx, cx.inputs, cx.outputs, cy, cy.inputs, cy.outputs)
+                           cx, cx.inputs, cx.outputs, cy, cy.inputs, cy.outputs,
+                           (len(self.learning.patterns["x"]), len(self.learning.patterns["y"])),
+                           self.strokes_expected, self.teleoperation.state.value,
+                           self.jog.active, 0 if im is None else len(im.results),
+                           len(self.trajectory_states))
 
     # --- the process -----------------------------------------------------------------------
 

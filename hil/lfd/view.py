@@ -6,7 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from hil.image import Position
+from hil.image import InputImage, Position
+from hil.lfd.imitation import workpiece_held, workpiece_mm
 from hil.net import Cascade, contradictions
 
 
@@ -25,19 +26,34 @@ class ProgramView:
     cascade_y: Cascade
     inputs_y: list[float]
     outputs_y: list[float]
+    strokes: tuple[int, int]
+    """Strokes learned on X and on Y so far."""
+    strokes_expected: int
+    stroke: str
+    """Where the stroke of a teleoperated phase is: armed, out, back."""
+    jogging: bool
+    reached: int
+    """Transition states reached in the imitation so far."""
+    states: int
 
-    def to_json(self, period_s: float, device_ok: bool, outputs: dict[str, bool]
+    def to_json(self, period_s: float, inputs: InputImage, outputs: dict[str, bool]
                 ) -> dict[str, Any]:
         """The state sample: phase, positions (mm), valve outputs, mu_E and mu_ctr per cell
-        (mu_ctr from Eq. (9): mu_E + mu_ctr = applied input + 1/2)."""
+        (mu_ctr from Eq. (9): mu_E + mu_ctr = applied input + 1/2), the progress of the
+        phase, and the workpiece where the station says where it is."""
         return {
             "slot": self.slot,
             "t_s": self.slot * period_s,
             "phase": self.phase,
             "fault": self.fault,
-            "device_ok": device_ok,
+            "device_ok": inputs.ok,
             "position_mm": {a: (None if p is None or not p.usable else p.mm)
                             for a, p in (("x", self.x), ("y", self.y))},
+            "workpiece": {"mm": workpiece_mm(inputs), "held": workpiece_held(inputs)},
+            "progress": {"strokes": {"x": self.strokes[0], "y": self.strokes[1]},
+                         "strokes_expected": self.strokes_expected, "stroke": self.stroke,
+                         "jogging": self.jogging, "reached": self.reached,
+                         "states": self.states},
             "outputs": outputs,
             "mu_e": {"x": self.outputs_x, "y": self.outputs_y},
             "mu_ctr": {"x": contradictions(self.cascade_x.coefficients, self.inputs_x,
