@@ -8,7 +8,7 @@ from lfd_helpers import VALVES, eq8_history, run_virtual, workpiece_bound_mm
 
 from hil import profile
 from hil.commands import Resume, Stop, Target
-from hil.lfd import Phase
+from hil.lfd import Phase, Program
 
 
 @pytest.fixture(scope="module")
@@ -291,3 +291,16 @@ def test_a_missed_pick_is_a_named_fault_and_nothing_is_put_down():
     assert "the station has it at (100.0, 50.0) mm" in faults[0]
     assert not program.imitation.put_down and program.imitation.results == []
     assert not any("put down" in text for _, text in program.events)
+
+
+def test_the_strokes_the_hmi_expects_are_those_eq8_takes_with_full_strokes():
+    """``strokes_expected``: full strokes (pattern 1) from the unlearned 0 until every cell
+    is within learned_tolerance of 1 and still, by the literal Eq. (8) in rationals."""
+    p = profile.load()
+    cfg = p.lfd
+    rows = eq8_history([0] * cfg.cells, [1] * cfg.max_strokes, cfg.lf)
+    expected = next(n for n in range(1, len(rows)) if all(
+        abs(1 - float(v)) <= cfg.learned_tolerance and abs(float(v) - float(w))
+        <= cfg.learned_tolerance for v, w in zip(rows[n], rows[n - 1], strict=True)))
+    program = Program(p)
+    assert program.strokes_expected == expected

@@ -66,6 +66,7 @@ class Learning:
         """How many full strokes (pattern 1) a cascade takes from 0 until uE_Signaled: the
         "about N" the HMI tells the tutor (shorter strokes take more)."""
         cascade = self.cascade("x")
+        cascade.outputs = [0.0] * self.cfg.cells  # as UNLEARN leaves it
         for n in range(1, self.cfg.max_strokes + 1):
             cascade.step(1.0)
             if cascade.has_learned(1.0, self.cfg.learned_tolerance):

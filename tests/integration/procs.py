@@ -66,6 +66,12 @@ def start_emulator(*args: str, port: int = 0) -> tuple[Process, int]:
     return p, int(m.group(1))
 
 
+def start_router(listen: str = "tcp/127.0.0.1:0") -> tuple[Process, str]:
+    """``hil router`` in its own process, and the endpoint it listens on."""
+    router = Process(["router", "--listen", listen], "router")
+    return router, router.wait_for(r"router on (tcp/127\.0\.0\.1:\d+)", 30).group(1)
+
+
 def telemetry_endpoint(bridge: Process) -> str:
     return bridge.wait_for(r"telemetry: .* on (tcp/127\.0\.0\.1:\d+)", 60).group(1)
 

@@ -10,7 +10,7 @@ import time
 import zenoh
 
 from hil.telemetry import listening_locators, session_config
-from integration.procs import HIL, MARGIN_S, RUN_S, Process
+from integration.procs import HIL, MARGIN_S, RUN_S, Process, start_router
 
 SIMULATED = ["--set", 'lfd.demonstration="simulation"']
 
@@ -35,11 +35,6 @@ class Watcher:
     def close(self):
         self._sub.undeclare()
         self.session.close()
-
-
-def start_router(listen="tcp/127.0.0.1:0"):
-    router = Process(["router", "--listen", listen], "router")
-    return router, router.wait_for(r"router on (tcp/127\.0\.0\.1:\d+)", 30).group(1)
 
 
 def test_every_summary_reaches_the_router_before_the_bridge_exits(tmp_path):

@@ -1,0 +1,252 @@
+"""The operator's page in a real browser: ``hil hmi`` in its own process beside a real bridge
+(the in-process station on the wall clock, ``sim-rt``), the page opened in headless Chromium.
+What the page shows is checked against what the station publishes (a Zenoh subscriber of the
+test's own) and against the bridge's journal."""
+
+import re
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from integration.browser import browser  # noqa: F401  (the fixture)
+from integration.procs import (
+    MARGIN_S,
+    Events,
+    Process,
+    read_journal,
+    start_router,
+    telemetry_endpoint,
+    wait_until,
+)
+
+REPO = Path(__file__).resolve().parents[2]
+SCREENSHOT = REPO / "out" / "hmi" / "hmi.png"
+REAL_TIME_SIM = ["--set", 'station.device="sim-rt"']
+SIMULATED = ["--set", 'lfd.demonstration="simulation"']
+NO_TUTOR = ["--set", "tutor.present=false"]
+X_LENGTH_MM = 700.0
+CYCLE_S = 0.010
+
+
+def bridge(tmp_path, *extra, timeout="120"):
+    return Process(["run", *REAL_TIME_SIM, "--no-plots", "--out", str(tmp_path / "run"),
+                    "--timeout", timeout, *extra], "bridge")
+
+
+def hmi(endpoint, *extra):
+    process = Process(["hmi", "--port", "0", "--connect", endpoint, *extra], "hmi")
+    url = process.wait_for(r"hmi on (http://127\.0\.0\.1:\d+/)", 30).group(1)
+    return process, url
+
+
+def open_page(browser, url):  # noqa: F811
+    page = browser.new_page(viewport={"width": 1400, "height": 950})
+    page.goto(url)
+    page.wait_for_function("document.getElementById('link').textContent === 'live'",
+                           timeout=10_000)
+    return page
+
+
+def shown_position(page):
+    """Both coordinates read at once (one state sample drew them)."""
+    x, y = page.evaluate("[document.getElementById('pos-x').textContent,"
+                         " document.getElementById('pos-y').textContent]")
+    return None if "-" in (x, y) else (float(x), float(y))
+
+
+def test_the_page_follows_the_run_and_its_stop_ends_it(tmp_path, procs, browser):  # noqa: F811
+    router, endpoint = start_router()  # the page is open before the run starts
+    procs.append(router)
+    server, url = hmi(endpoint)
+    procs.append(server)
+    page = open_page(browser, url)
+    watcher = Events(endpoint, "gantry1")
+    procs.append(watcher)
+    run = bridge(tmp_path, *SIMULATED, "--connect", endpoint)
+    procs.append(run)
+
+    phases: list[str] = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and "IMITATE" not in phases:
+        phase = page.text_content("#phase")
+        if phase and phase != "-" and (not phases or phases[-1] != phase):
+            phases.append(phase)
+        time.sleep(0.02)
+    assert phases[-1] == "IMITATE" and len(phases) >= 3, phases  # it changes on the page
+    assert "imitating" in page.text_content("#guide")
+
+    # the position on the page is one the station published within the last second
+    checked = 0
+    for _ in range(25):
+        time.sleep(0.12)
+        shown = shown_position(page)
+        now = time.perf_counter()
+        recent = [(m["position_mm"]["x"], m["position_mm"]["y"])
+                  for t, k, m in list(watcher.samples)
+                  if k.endswith("/state") and now - t <= 1.0 and m["position_mm"]["x"]
+                  is not None]
+        assert shown is not None and any(abs(shown[0] - x) <= 0.051 and abs(shown[1] - y)
+                                         <= 0.051 for x, y in recent), \
+            f"page shows {shown}, the station's last second: {recent}"
+        checked += 1
+    assert checked == 25
+    SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    assert SCREENSHOT.stat().st_size > 10_000
+
+    # what a page (or anything speaking to /ws) may send that is no command: named, refused
+    for sent, why in (("ws.send('{not json')", "not a command message"),
+                      ("send('jog z+')", "expected jog x+, x-, y+, y- or off"),
+                      ("send('target x=9000')", "outside 0..700 mm")):
+        page.evaluate(f"document.getElementById('reply').textContent = ''; {sent}")
+        page.wait_for_function("document.getElementById('reply').textContent !== ''",
+                               timeout=5_000)
+        assert why in page.text_content("#reply"), sent
+    assert server.popen.poll() is None and run.popen.poll() is None
+
+    page.click("#stop")
+    assert run.wait(MARGIN_S) == 1  # stopped before the imitation finished
+    assert any("stopped by the operator" in line for line in run.lines)
+    _, records = read_journal(tmp_path / "run" / "journal.jsonl")
+    stops = [r for r in records if "stop" in r["cmd"]]
+    assert len(stops) == 1 and stops[0]["by"] == ["anyone"]
+    page.close()
+
+
+def journal_jogs(path):
+    """(record, previous record) of every cycle that took a jog off."""
+    _, records = read_journal(path)
+    return [(r, records[i - 1]) for i, r in enumerate(records) if "jog off" in r["cmd"]]
+
+
+def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
+        tmp_path, procs, browser):  # noqa: F811
+    run = bridge(tmp_path, *NO_TUTOR, "--set", "lfd.jog_timeout_ms=300", timeout="150")
+    procs.append(run)
+    endpoint = telemetry_endpoint(run)
+    watcher = Events(endpoint, "gantry1")
+    procs.append(watcher)
+    server, url = hmi(endpoint)
+    procs.append(server)
+    page = open_page(browser, url)
+    page.wait_for_function("document.getElementById('phase').textContent === 'DEMO_X'",
+                           timeout=60_000)
+    assert "demonstrate X" in page.text_content("#guide")
+    assert re.fullmatch(r"stroke 1 of about \d+", page.text_content("#progress"))
+
+    # hold X+ until the carriage is near the end, let go: the stroke is learned
+    page.hover("#jog-x-plus")
+    page.mouse.down()
+    wait_until(lambda: (shown_position(page) or (0, 0))[0] > 600, 30, "the carriage at 600 mm")
+    page.mouse.up()
+    learned = watcher.wait_event(r"^x stroke 1: ", 20)
+    mm, pattern = map(float, re.match(r"x stroke 1: ([\d.]+) mm -> pattern ([\d.]+)",
+                                      learned["text"]).groups())
+    assert pattern == pytest.approx(min(1.0, mm / X_LENGTH_MM), abs=2e-4)
+    assert mm > 620  # the carriage coasted on after the valve closed, as from the joystick
+    settled = watcher.of("state")[-1]["position_mm"]["x"]
+    assert settled == pytest.approx(mm, abs=3.0)
+    page.wait_for_function("document.getElementById('progress').textContent.includes('stroke 1')"
+                           " && document.getElementById('guide').textContent.includes('back')",
+                           timeout=5_000)
+
+    # the page loses focus while X- is held: the jog ends
+    since = watcher.count()
+    page.hover("#jog-x-minus")
+    page.mouse.down()
+    watcher.wait_event(r"^jog x-: the HMI drives x", 5, since)
+    page.evaluate("window.dispatchEvent(new Event('blur'))")
+    watcher.wait_event(r"^jog x- ended: released", 5, since)
+    page.mouse.up()
+
+    # the page goes away while X- is held: the HMI lets go for it
+    since = watcher.count()
+    page.hover("#jog-x-minus")
+    page.mouse.down()
+    watcher.wait_event(r"^jog x-: the HMI drives x", 5, since)
+    page.close()
+    watcher.wait_event(r"^jog x- ended: released", 5, since)
+
+    # the HMI dies while X- is held (no jog off from anyone): the bridge's dead-man ends it
+    since = watcher.count()
+    page = open_page(browser, url)
+    page.hover("#jog-x-minus")
+    page.mouse.down()
+    watcher.wait_event(r"^jog x-: the HMI drives x", 5, since)
+    server.popen.send_signal(signal.SIGKILL)
+    watcher.wait_event(r"^jog x- ended: no refresh within 30 cycles", 5, since)
+    page.close()
+
+    watcher.put("hil/gantry1/command", "stop")
+    assert run.wait(MARGIN_S) == 1
+    jogs = journal_jogs(tmp_path / "run" / "journal.jsonl")
+    assert len(jogs) >= 3  # the release after the stroke, the blur, the closed page
+    for record, before in jogs:
+        driving = [k for k in ("x_extend", "x_retract") if before["out"]["bits"][k]]
+        assert driving, f"seq {before['seq']}: nothing driven before the jog off"
+        assert not any(record["out"]["bits"][k] for k in driving), \
+            f"seq {record['seq']}: the valve still driven in the cycle that took jog off"
+    _, records = read_journal(tmp_path / "run" / "journal.jsonl")
+    silent = next(i for i, r in enumerate(records) if r["state"]["phase"] == "DEMO_X"
+                  and i > 0 and records[i - 1]["out"]["bits"]["x_retract"]
+                  and not r["out"]["bits"]["x_retract"] and not r["cmd"])
+    last_jog = max(i for i in range(silent) if any(c.startswith("jog x-")
+                                                    for c in records[i]["cmd"]))
+    # driven through the 30 slots (300 ms) after the last refresh, stopped in the next one
+    assert records[silent - 1]["slot"] <= records[last_jog]["slot"] + 30 \
+        < records[silent]["slot"]
+
+
+def users_file(tmp_path):
+    path = tmp_path / "users.txt"
+    path.write_text("op:op-secret\nview:view-secret\n")
+    return path
+
+
+def credentials(tmp_path, user):
+    """The plant's profile (its users and operators) with this user's password."""
+    password = tmp_path / f"{user}.password"
+    password.write_text(f"{user}-secret\n")
+    return ["--profile", "gantry-emulated", "--set", f'telemetry.auth.user="{user}"',
+            "--set", f'telemetry.auth.password_file="{password}"',
+            "--set", f'telemetry.auth.users_file="{tmp_path / "users.txt"}"',
+            "--set", 'telemetry.auth.operators=["op"]']
+
+
+def test_a_viewer_sees_the_buttons_disabled_and_an_operator_commands_as_itself(
+        tmp_path, procs, browser):  # noqa: F811
+    users = users_file(tmp_path)
+    run = bridge(tmp_path, "--listen", "tcp/127.0.0.1:0",
+                 "--set", f'telemetry.auth.users_file="{users}"',
+                 "--set", 'telemetry.auth.operators=["op"]')
+    procs.append(run)
+    endpoint = telemetry_endpoint(run)
+    viewer, viewer_url = hmi(endpoint, *credentials(tmp_path, "view"))
+    procs.append(viewer)
+    page = open_page(browser, viewer_url)
+    page.wait_for_function("document.getElementById('phase').textContent !== '-'",
+                           timeout=30_000)
+    for button in ("#stop", "#resume", "#jog-x-plus", "#send-target"):
+        assert page.is_disabled(button), button
+    assert "view is a viewer" in page.text_content("#user")
+    page.evaluate("send('stop')")  # past the disabled button: the server refuses it too
+    page.wait_for_function("document.getElementById('reply').textContent.includes('refused')",
+                           timeout=5_000)
+    assert "may not command" in page.text_content("#reply")
+    assert run.popen.poll() is None
+
+    operator, operator_url = hmi(endpoint, *credentials(tmp_path, "op"))
+    procs.append(operator)
+    op_page = open_page(browser, operator_url)
+    op_page.wait_for_function("document.getElementById('phase').textContent !== '-'",
+                              timeout=30_000)
+    assert not op_page.is_disabled("#stop")
+    op_page.click("#stop")
+    assert run.wait(MARGIN_S) == 1  # stopped before the imitation finished
+    _, records = read_journal(tmp_path / "run" / "journal.jsonl")
+    stops = [r for r in records if "stop" in r["cmd"]]
+    assert len(stops) == 1 and stops[0]["by"] == ["op"]
+    page.close()
+    op_page.close()
