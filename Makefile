@@ -5,7 +5,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-stamp
 
-.PHONY: run test setup vcan-vm
+.PHONY: run test setup vcan-vm chromium
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -13,7 +13,17 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,compare]'
 	touch $(STAMP)
 
-setup: $(STAMP)
+setup: $(STAMP) chromium
+
+# The HMI's browser tests drive Debian's Chromium (Playwright through its executable path: no
+# browser download). Installed here where missing and apt-get may; else those tests skip,
+# saying so.
+chromium:
+	@command -v chromium >/dev/null 2>&1 || { \
+		echo "installing Debian's chromium for the HMI's browser tests"; \
+		{ apt-get install -y -q chromium >/dev/null 2>&1 || \
+		  { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q chromium >/dev/null 2>&1; }; } \
+		|| echo "chromium could not be installed here: the browser tests will skip"; }
 
 run: $(STAMP)
 	$(VENV)/bin/hil run
@@ -38,7 +48,7 @@ MYPY_LINKS := .cache/mypy/hil_devices .cache/mypy/hil_tools
 .cache/mypy/hil_devices: | devices
 .cache/mypy/hil_tools: | tools
 
-test: $(STAMP) $(MYPY_LINKS)
+test: $(STAMP) chromium $(MYPY_LINKS)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/mypy
 	$(MAKE) --no-print-directory vcan-vm

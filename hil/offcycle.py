@@ -14,13 +14,18 @@ Measured before this existed: the journal's flush on the cycle thread took 12.4 
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
+ERASE_LINE = "\x1b[K"
+STATUS_MIN_S = 0.1
+"""The status line is redrawn at most this often (wall clock)."""
 WAIT_POLL_S = 0.0005
 IDLE_WAIT_S = 0.1
 """A worker also looks for work this often without being woken (items submitted outside a
@@ -99,24 +104,53 @@ class OffCycleWorker(Generic[T]):
 
 class Printer:
     """Progress lines to stdout from a thread of their own: a slow reader of the pipe never
-    stalls the cycle, and a closed one (``hil run | head``) makes it quiet instead of a fault."""
+    stalls the cycle, and a closed one (``hil run | head``) makes it quiet instead of a fault.
 
-    def __init__(self, quiet: bool = False) -> None:
+    On a terminal, ``status`` keeps one line at the bottom that is redrawn in place (carriage
+    return, erase line) with the lines printed above it; elsewhere (a pipe, a log file) the
+    status goes nowhere and the lines stay plain."""
+
+    def __init__(self, quiet: bool = False, terminal: bool | None = None) -> None:
         self.quiet = quiet
-        self._worker: OffCycleWorker[str] = OffCycleWorker("progress", self._print, 65536,
-                                                          on_error=self._failed)
+        self.terminal = sys.stdout.isatty() if terminal is None else terminal
+        self._status = ""
+        self._drawn = 0.0
+        self._worker: OffCycleWorker[tuple[bool, Any]] = OffCycleWorker(
+            "progress", self._print, 65536, on_error=self._failed)
 
     def __call__(self, text: str) -> None:
         if not self.quiet:
-            self._worker.submit(text, important=True)
+            self._worker.submit((False, text), important=True)
 
-    def _print(self, text: str) -> None:
-        if not self.quiet:
-            print(text, flush=True)
+    def status(self, make: Callable[[], str] | Any) -> None:
+        """A new status line: a string, or a callable making it on the printer's thread."""
+        if self.terminal and not self.quiet:
+            self._worker.submit((True, make))
 
-    def _failed(self, text: str, exc: Exception) -> None:
+    def _print(self, item: tuple[bool, Any]) -> None:
+        if self.quiet:
+            return
+        is_status, value = item
+        if is_status:
+            now = time.monotonic()
+            if value != "" and now - self._drawn < STATUS_MIN_S:
+                return  # a virtual run makes them faster than anyone reads
+            self._drawn = now
+            self._status = value() if callable(value) else str(value)
+            sys.stdout.write(f"\r{ERASE_LINE}{self._status}")
+        elif self.terminal and self._status:
+            sys.stdout.write(f"\r{ERASE_LINE}{value}\n{self._status}")
+        else:
+            sys.stdout.write(f"{value}\n")
+        sys.stdout.flush()
+
+    def _failed(self, item: tuple[bool, Any], exc: Exception) -> None:
         if isinstance(exc, OSError):  # the pipe is gone: nobody is reading any more
             self.quiet = True
 
     def close(self) -> None:
         self._worker.close()
+        if self.terminal and self._status and not self.quiet:
+            with contextlib.suppress(OSError):
+                sys.stdout.write(f"\r{ERASE_LINE}")
+                sys.stdout.flush()

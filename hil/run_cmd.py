@@ -206,8 +206,11 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
                                       args.imitate_from))
         journal = Journal(out / "journal.jsonl", profile.path, profile.document, shared,
                           recorder)
+        period = profile.cycle.period_s
         runtime = Runtime(program, device, opened.clock or RealClock(profile.cycle.spin_s),
                           journal=journal, telemetry=telemetry, inbox=inbox, progress=say,
+                          status_line=(lambda view: say.status(lambda: view.progress_line(
+                              period))) if say.terminal else None,
                           injection=injection)
         runtime_ref["rt"] = runtime
         stopper.runtime = runtime
@@ -224,6 +227,7 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
         try:
             stats = runtime.run(args.timeout)
         finally:
+            say.status("")  # the summary below prints plain
             device.shutdown()
             if device.safe_write_error:
                 say(f"safe state at shutdown: {device.safe_write_error}")

@@ -79,11 +79,17 @@ class CycleProgram(Protocol):
     def fail(self, reason: str) -> None: ...
 
 
+STATUS_EVERY_S = 0.2
+"""How often (in slot time) the progress line is given a new view."""
+
 class Runtime:
     def __init__(self, program: CycleProgram, device: IoDevice, clock: Clock, *,
                  journal: Journal | None = None, telemetry: Telemetry | None = None,
                  inbox: Inbox | None = None, progress: Callable[[str], None] | None = None,
+                 status_line: Callable[[ProgramView], None] | None = None,
                  injection: Injection | None = None) -> None:
+        """``progress``: event lines; ``status_line``: given the program's view every
+        ``STATUS_EVERY_S`` (an updating line on a terminal; formatted off the cycle)."""
         profile = program.profile
         self.program = program
         self.device = device
@@ -92,6 +98,7 @@ class Runtime:
         self.telemetry = telemetry
         self.inbox = inbox
         self.progress = progress
+        self.status_line = status_line
         self.injection = injection
         self.period = profile.cycle.period_s
         self.watchdog = Watchdog(WatchdogConfig(profile.cycle.max_consecutive_overruns,
@@ -101,6 +108,7 @@ class Runtime:
         rate = profile.telemetry.rate_hz
         self.state_every = max(1, round(1.0 / (rate * self.period)))
         self.stats_every = max(1, round(1.0 / self.period))
+        self.status_every = max(1, round(STATUS_EVERY_S / self.period))
         self.publish_cost = Samples()
         """Seconds the cycle spent handing a state sample to telemetry."""
         self.stop_reason: str | None = None
@@ -304,6 +312,8 @@ class Runtime:
             self.publish_cost.add(time.perf_counter() - t0)
         if slot % self.stats_every == 0:
             self._publish_stats()
+        if self.status_line is not None and slot % self.status_every == 0:
+            self.status_line(program.view())
 
     def _encode_state(self, sample: tuple[ProgramView, InputImage, dict[str, bool]]
                       ) -> dict[str, Any]:

@@ -55,3 +55,19 @@ def test_init_creates_vcan0_and_reports_the_exit_status():
     assert "ip link add dev vcan0 type vcan" in INIT
     assert "echo $? > /host/dev/vm/rc" in INIT
     assert "poweroff -f" in INIT
+
+
+def test_apt_status_becomes_a_progress_line_every_ten_percent():
+    from hil_tools.vcan_vm import progress_lines
+
+    status = ["dlstatus:1:0.0000:Retrieving file 1 of 1", "Get:1 http://deb.debian.org x [68 MB]",
+              *(f"dlstatus:1:{p:.4f}:Retrieving file 1 of 1" for p in (3.2, 9.9, 10.0, 12.5,
+                                                                        57.1, 99.9, 100.0)),
+              "dlstatus:1:garbage", "pmstatus:qemu:50.0000:Installing", "W: unsandboxed"]
+    lines = list(progress_lines(status, "linux-image-6.1"))
+    assert lines == ["vcan-vm: downloading linux-image-6.1:   0 %",
+                     "vcan-vm: downloading linux-image-6.1:  10 %",
+                     "vcan-vm: downloading linux-image-6.1:  57 %",
+                     "vcan-vm: downloading linux-image-6.1:  99 %",
+                     "vcan-vm: downloading linux-image-6.1: 100 %",
+                     "vcan-vm: installing linux-image-6.1:  50 %"]

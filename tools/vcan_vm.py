@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -42,9 +43,46 @@ class VmError(Exception):
 
 # --- assets ---------------------------------------------------------------------------------
 
-def _apt(*args: str) -> None:
+PROGRESS_STEP_PCT = 10.0
+"""Download progress is printed every this many percent."""
+
+
+def progress_lines(status: Iterable[str], what: str) -> Iterator[str]:
+    """What to print of apt's machine-readable status (``APT::Status-Fd``: lines
+    ``dlstatus:N:PERCENT:TEXT`` while it downloads, ``pmstatus:...`` while it installs):
+    one line every ``PROGRESS_STEP_PCT`` percent of each."""
+    shown: dict[str, float] = {}
+    for line in status:
+        kind, _, rest = line.partition(":")
+        if kind not in ("dlstatus", "pmstatus"):
+            continue
+        try:
+            percent = float(rest.split(":")[1])
+        except (IndexError, ValueError):
+            continue
+        step = percent // PROGRESS_STEP_PCT * PROGRESS_STEP_PCT
+        if step > shown.get(kind, -1.0):
+            shown[kind] = step
+            doing = "downloading" if kind == "dlstatus" else "installing"
+            yield f"vcan-vm: {doing} {what}: {int(percent):3d} %"
+
+
+def _apt_run(args: list[str], what: str, cwd: str | None = None) -> subprocess.CompletedProcess[
+        str]:
+    """``apt-get ARGS`` with its progress printed (``progress_lines``); the rest of what it
+    says kept for the error message."""
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-    r = subprocess.run(["apt-get", *args], env=env, capture_output=True, text=True)
+    process = subprocess.Popen(["apt-get", "-o", "APT::Status-Fd=1", *args], cwd=cwd, env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert process.stdout is not None and process.stderr is not None
+    for line in progress_lines(process.stdout, what):
+        print(line, flush=True)
+    stderr = process.stderr.read()
+    return subprocess.CompletedProcess(args, process.wait(), "", stderr)
+
+
+def _apt(*args: str) -> None:
+    r = _apt_run(list(args), " ".join(a for a in args if not a.startswith("-")))
     if r.returncode != 0:
         raise VmError(f"apt-get {' '.join(args)} failed:\n{r.stderr[-2000:]}")
 
@@ -53,12 +91,10 @@ def _download(package: str, into: Path) -> None:
     """Extract a Debian package into ``into`` without installing it."""
     with tempfile.TemporaryDirectory() as tmp:
         os.chmod(tmp, 0o755)
-        r = subprocess.run(["apt-get", "download", "-q", package], cwd=tmp, capture_output=True,
-                           text=True)
+        r = _apt_run(["download", "-q", package], package, cwd=tmp)
         if r.returncode != 0:
             _apt("update", "-q")
-            r = subprocess.run(["apt-get", "download", "-q", package], cwd=tmp,
-                               capture_output=True, text=True)
+            r = _apt_run(["download", "-q", package], package, cwd=tmp)
         if r.returncode != 0:
             raise VmError(f"apt-get download {package} failed:\n{r.stderr[-2000:]}")
         for deb in Path(tmp).glob("*.deb"):

@@ -36,6 +36,22 @@ class ProgramView:
     """Transition states reached in the imitation so far."""
     states: int
 
+    def progress_line(self, period_s: float) -> str:
+        """One line for a terminal: time, phase, the phase's progress, the positions."""
+        axis = {"DEMO_X": 0, "DEMO_Y": 1}.get(self.phase)
+        if axis is not None:
+            done = self.strokes[axis]
+            doing = "bring it home" if self.stroke == "back" else f"stroke {done + 1}"
+            progress = f"{doing}, {done} learned of about {self.strokes_expected}"
+        elif self.phase == "IMITATE":
+            progress = f"state {self.reached} of {self.states} reached"
+        else:
+            progress = ""
+        where = "  ".join(f"{a} {'-' if p is None or not p.usable else f'{p.mm:6.1f}'} mm"
+                          for a, p in (("x", self.x), ("y", self.y)))
+        fault = f"  fault: {self.fault}" if self.fault else ""
+        return f"[{self.slot * period_s:8.2f} s] {self.phase:8s} {progress:38s} {where}{fault}"
+
     def to_json(self, period_s: float, inputs: InputImage, outputs: dict[str, bool]
                 ) -> dict[str, Any]:
         """The state sample: phase, positions (mm), valve outputs, mu_E and mu_ctr per cell
