@@ -129,8 +129,9 @@ function drawState(s) {
   }
   drawCells(st);
   drawConvergence(s);
-  for (const b of document.querySelectorAll(".jogb")) {
-    b.dataset.phaseAxis = st.phase === "DEMO_X" ? "x" : st.phase === "DEMO_Y" ? "y" : "";
+  const axis = st.phase === "DEMO_X" ? "x" : st.phase === "DEMO_Y" ? "y" : "";
+  for (const b of document.querySelectorAll(".jogb")) {  // only the axis being demonstrated
+    b.disabled = !(hello && hello.may_command) || !b.dataset.jog.startsWith(axis || "none");
   }
 }
 
