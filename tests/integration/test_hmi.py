@@ -1,5 +1,6 @@
 """The operator's page in a real browser: ``hil hmi`` in its own process beside a real bridge
-(the in-process station on the wall clock, ``sim-rt``), the page opened in headless Chromium.
+(on the S7 emulator over Modbus/TCP, or the in-process station on the wall clock, ``sim-rt``),
+the page opened in headless Chromium.
 What the page shows is checked against what the station publishes (a Zenoh subscriber of the
 test's own) and against the bridge's journal."""
 
@@ -30,8 +31,10 @@ X_LENGTH_MM = 700.0
 CYCLE_S = 0.010
 
 
-def bridge(tmp_path, *extra, timeout="120"):
-    return Process(["run", *REAL_TIME_SIM, "--no-plots", "--out", str(tmp_path / "run"),
+def bridge(tmp_path, *extra, timeout="120", station=REAL_TIME_SIM):
+    """``station``: the in-process station on the wall clock by default; ``[]``: the default
+    profile's, the S7 emulator in its own process over Modbus/TCP."""
+    return Process(["run", *station, "--no-plots", "--out", str(tmp_path / "run"),
                     "--timeout", timeout, *extra], "bridge")
 
 
@@ -123,7 +126,8 @@ def journal_jogs(path):
 
 def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
         tmp_path, procs, browser):  # noqa: F811
-    run = bridge(tmp_path, *NO_TUTOR, "--set", "lfd.jog_timeout_ms=300", timeout="150")
+    run = bridge(tmp_path, *NO_TUTOR, "--set", "lfd.jog_timeout_ms=300", timeout="150",
+                 station=[])  # the S7 emulator, its tutor off the joystick
     procs.append(run)
     endpoint = telemetry_endpoint(run)
     watcher = Events(endpoint, "gantry1")
