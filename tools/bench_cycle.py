@@ -337,7 +337,7 @@ def publish_cost(period: float, cycles: int) -> dict[str, float]:
 
 
 def measure(quick: bool) -> dict[str, Any]:
-    seconds = 2.0 if quick else 8.0
+    seconds = 1.0 if quick else 8.0
     periods: dict[str, Any] = {}
     for ms in PERIODS_MS:
         period = ms / 1000

@@ -27,9 +27,15 @@ P = profile.load(PROFILE)
 VALVES = ("x_extend", "x_retract", "y_extend", "y_retract", "z_down")
 
 
+QUICKER_TUTOR = ["--set", "lfd.learned_tolerance=0.1", "--set", "tutor.pause_ms=100"]
+"""About 50 s of the process instead of 70 (8 strokes an axis, shorter pauses): the whole
+process over CAN all the same; the default profile's own run is test_bridge_modbus's."""
+
+
 def test_teleoperated_run_over_can(tmp_path):
     bridge = Process(["run", "--profile", PROFILE, "--out", str(tmp_path), "--no-plots",
-                      "--timeout", str(TELEOP_RUN_S)], "bridge", log=tmp_path / "bridge.log")
+                      "--timeout", str(TELEOP_RUN_S), *QUICKER_TUTOR], "bridge",
+                     log=tmp_path / "bridge.log")
     try:
         assert bridge.wait(TELEOP_RUN_S + MARGIN_S) == 0, "\n".join(bridge.lines[-30:])
     finally:
