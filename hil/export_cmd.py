@@ -12,9 +12,7 @@ import argparse
 import json
 from pathlib import Path
 
-from hil import profile as profile_mod
-from hil.errors import UserError
-from hil.journal import JournalDamaged, read, seal
+from hil.journal import JournalDamaged, header_profile, read, seal
 from hil.recording import Recorder
 
 
@@ -27,18 +25,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     path: Path = args.journal
     header, records, ending = read(path)
-    document, where = header.get("profile"), header.get("profile_path")
-    if not isinstance(document, dict) or not isinstance(where, str):
-        raise UserError(f"{path}: line 1: the header holds no profile document and path")
-    try:
-        profile = profile_mod.from_document(Path(where), document, core_only=True)
-    except UserError as exc:
-        raise UserError(f"{path}: the profile in the header: {exc}") from None
+    profile = header_profile(path, header)
     started = header.get("started_ns")
     recorder = Recorder(profile.station, profile.cycle.period_s, args.mcap,
                         started if isinstance(started, int) else 0,
-                        metadata={"journal": str(path), "profile_path": where,
-                                  "profile": json.dumps(document)})
+                        metadata={"journal": str(path), "profile_path": str(profile.path),
+                                  "profile": json.dumps(header["profile"])})
     exported = 0
     try:
         for record in records:

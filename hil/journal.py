@@ -29,8 +29,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
+from hil import profile as profile_mod
 from hil.errors import UserError
 from hil.offcycle import OffCycleWorker
+from hil.profile import Profile
 from hil.recording import Recorder
 
 FORMAT = "ipan-hil journal 2"
@@ -125,6 +127,18 @@ class Journal:
             self._write({"end": summary or {}, "records": self.seq,
                          "lost": self.lost + self.dropped, "error": self.error})
         self._file.close()
+
+
+def header_profile(path: Path, header: dict[str, Any]) -> Profile:
+    """The profile the journal's run had, from its header; a user's error naming the journal
+    when the header has none or it is no longer a valid profile."""
+    document, where = header.get("profile"), header.get("profile_path")
+    if not isinstance(document, dict) or not isinstance(where, str):
+        raise UserError(f"{path}: line 1: the header holds no profile document and path")
+    try:
+        return profile_mod.from_document(Path(where), document, core_only=True)
+    except UserError as exc:
+        raise UserError(f"{path}: the profile in the header: {exc}") from None
 
 
 class JournalDamaged(Exception):

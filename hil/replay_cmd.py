@@ -23,11 +23,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-from hil import profile as profile_mod
 from hil.commands import CommandError, parse
 from hil.errors import UserError
 from hil.image import InputImage
-from hil.journal import JournalDamaged, read
+from hil.journal import JournalDamaged, header_profile, read
 from hil.lfd import Program
 from hil.lfd.shared import SharedTrajectoryError, taught_from
 
@@ -44,13 +43,7 @@ def _normal(value: object) -> object:
 def run(args: argparse.Namespace) -> int:
     path: Path = args.journal
     header, records, ending = read(path)
-    document, where = header.get("profile"), header.get("profile_path")
-    if not isinstance(document, dict) or not isinstance(where, str):
-        raise UserError(f"{path}: line 1: the header holds no profile document and path")
-    try:
-        profile = profile_mod.from_document(Path(where), document, core_only=True)
-    except UserError as exc:
-        raise UserError(f"{path}: the profile in the header: {exc}") from None
+    profile = header_profile(path, header)
     taught = None
     if "taught" in header:
         try:

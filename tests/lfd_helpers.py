@@ -11,6 +11,7 @@ from hil_tools.station.in_process import SimDevice
 from tables import plant
 
 from hil import profile
+from hil.commands import Inbox
 from hil.cycle import VirtualClock
 from hil.image import InputImage, OutputImage
 from hil.journal import Journal
@@ -39,7 +40,9 @@ class Recorder:
         self.device.write(outputs)
 
 
-def run_virtual(overrides=(), hook=None, max_s=300.0, journal: Path | None = None):
+def run_virtual(overrides=(), hook=None, max_s=300.0, journal: Path | None = None,
+                inbox: bool = False):
+    """``inbox``: the runtime takes commands (a hook offers them as the network would)."""
     p = profile.load(overrides=list(overrides))
     device = SimDevice(p)
     device.configure()
@@ -47,7 +50,8 @@ def run_virtual(overrides=(), hook=None, max_s=300.0, journal: Path | None = Non
     program = Program(p)
     recorder = Recorder(device, hook)
     j = Journal(journal, p.path, p.document) if journal else None
-    rt = Runtime(program, recorder, VirtualClock(device.advance), journal=j)
+    rt = Runtime(program, recorder, VirtualClock(device.advance), journal=j,
+                 inbox=Inbox(p.axes) if inbox else None)
     recorder.runtime = rt
     stats = rt.run(max_s)
     if j:

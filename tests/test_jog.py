@@ -4,13 +4,10 @@ the dead-man rule (released: stopped in the same cycle; no refresh: stopped afte
 tutor away from the joystick; commands through the runtime's inbox as the network gives them."""
 
 import pytest
-from hil_tools.station.in_process import SimDevice
+from lfd_helpers import run_virtual
 
-from hil import profile
-from hil.commands import CommandError, Inbox, Jog, parse
-from hil.cycle import VirtualClock
-from hil.journal import Journal
-from hil.lfd import Phase, Program
+from hil.commands import CommandError, Jog, parse
+from hil.lfd import Phase
 from hil.lfd.demonstration import StrokeState
 from hil.runtime import Runtime
 
@@ -56,38 +53,11 @@ class Pilot:
         self.sent += 1
 
 
-class Watching:
-    """The sim device, a hook before every read, and every written output image by slot."""
-
-    def __init__(self, device: SimDevice, hook) -> None:
-        self.device, self.hook = device, hook
-        self.runtime: Runtime | None = None
-        self.written: dict[int, dict[str, bool]] = {}
-
-    def read(self):
-        self.hook(self.runtime)
-        return self.device.read()
-
-    def write(self, outputs):
-        self.written[self.runtime.schedule.slot] = dict(outputs.bits)
-        self.device.write(outputs)
-
-
 def run(hook, overrides=(), max_s=200.0, journal=None):
-    p = profile.load(overrides=[*NO_TUTOR, *overrides])
-    device = SimDevice(p)
-    device.configure()
-    device.activate()
-    program = Program(p)
-    watching = Watching(device, hook)
-    j = Journal(journal, p.path, p.document) if journal else None
-    rt = Runtime(program, watching, VirtualClock(device.advance), journal=j,
-                 inbox=Inbox(p.axes))
-    watching.runtime = rt
-    rt.run(max_s)
-    if j:
-        j.close({})
-    return program, watching
+    """The program and every written output image by slot."""
+    program, _, recorder, _ = run_virtual([*NO_TUTOR, *overrides], hook, max_s, journal,
+                                          inbox=True)
+    return program, {slot: dict(outputs.bits) for slot, outputs in recorder.written}
 
 
 def texts(program):
@@ -119,10 +89,10 @@ def test_the_whole_demonstration_by_jog_learns_as_the_joystick_does():
 
 def test_letting_go_stops_the_valve_in_the_same_cycle():
     pilot = Pilot()
-    _, watching = run(pilot, max_s=30.0)
+    _, written = run(pilot, max_s=30.0)
     assert pilot.released_at
     for slot in pilot.released_at:
-        before, at = watching.written[slot - 1], watching.written[slot]
+        before, at = written[slot - 1], written[slot]
         pushed = [k for k in ("x_extend", "x_retract", "y_extend", "y_retract") if before[k]]
         assert pushed, f"slot {slot - 1}: nothing was driven before the release"
         assert not any(at[k] for k in pushed), f"slot {slot}: still driven after jog off"
@@ -136,9 +106,9 @@ def test_no_refresh_ends_the_jog_after_the_dead_man_time():
             sent.append(rt.schedule.slot)
             rt.inbox.offer(b"jog x+", "page")
 
-    program, watching = run(once, ["lfd.jog_timeout_ms=200"], max_s=5.0)
+    program, written = run(once, ["lfd.jog_timeout_ms=200"], max_s=5.0)
     start = sent[0]
-    driven = [s for s, bits in watching.written.items() if bits["x_extend"]]
+    driven = [s for s, bits in written.items() if bits["x_extend"]]
     assert driven and driven[0] == start
     assert driven == list(range(start, start + 21))  # 200 ms at 10 ms: 20 more cycles
     assert any("no refresh within 20 cycles" in t for t in texts(program))
@@ -169,14 +139,14 @@ def test_one_source_at_a_time_and_only_the_phase_axis():
             rt.request_stop("test over")
     hook.first = None
 
-    program, watching = run(hook, max_s=30.0)
+    program, written = run(hook, max_s=30.0)
     events = texts(program)
     assert any("jog x+: ignored: no demonstration is running" in t for t in events)
     assert any("jog y+: ignored: the phase demonstrates x" in t for t in events)
     assert any("jog x+: refused: the joystick is held" in t for t in events)
     assert any("joystick ignored: the HMI is jogging" in t for t in events)
     first = hook.first
-    assert watching.written[first + 6]["x_retract"] and not watching.written[first + 6][
+    assert written[first + 6]["x_retract"] and not written[first + 6][
         "x_extend"]
 
 
