@@ -248,38 +248,30 @@ class ModbusTcpClient:
         """Send one request PDU and return the reply PDU; raises DeviceOperationError.
 
         A timeout keeps the connection: a late reply is skipped by its transaction id."""
+        return self.pipeline([(pdu, what)])[0]
+
+    def pipeline(self, requests: list[tuple[bytes, str]]) -> list[bytes]:
+        """Send several requests in one segment, then take their replies in order (a server
+        that allows several transactions in flight answers them in order: Modbus Messaging on
+        TCP/IP, 4.2). All replies are waited for before an exception reply is raised (the
+        first one), so none is left to arrive later; a timeout leaves the rest to be skipped
+        by transaction id, as for one request."""
         sock = self.sock
         if sock is None:
-            raise ConnectionLost(f"{what}: not connected")
-        self._tid = (self._tid + 1) & 0xFFFF
-        tid = self._tid
-        function, length = pdu[0], reply_length(pdu)
+            raise ConnectionLost(f"{requests[0][1]}: not connected")
+        pending = []
+        frames = bytearray()
+        for pdu, what in requests:
+            self._tid = (self._tid + 1) & 0xFFFF
+            pending.append((self._tid, pdu[0], reply_length(pdu), what))
+            frames += encode_request(self._tid, self.unit, pdu)
         deadline = time.monotonic() + self.timeout_s
         self.replies.last_problem = None
+        what = requests[0][1]
         try:
-            frame = encode_request(tid, self.unit, pdu)
-            if sock.send(frame) != len(frame):
-                raise ConnectionLost(f"{what}: the request did not fit the send buffer")
-            late = False
-            while (reply := self.replies.find(tid, self.unit, function, length)) is None:
-                # past the deadline the socket gets one last look (a reply already waiting
-                # counts even if this process was descheduled): then it is a timeout, also
-                # while bytes that are no reply keep coming
-                if late:
-                    got = self.replies.last_problem
-                    raise DeviceTimeoutError(
-                        f"{what}: no reply within {self.timeout_s * 1000:g} ms"
-                        + (f" (got {got})" if got else ""))
-                remaining = deadline - time.monotonic()
-                late = remaining <= 0
-                readable, _, _ = select.select([sock], [], [], max(0.0, remaining))
-                if not readable:
-                    late = True
-                    continue
-                data = sock.recv(4096)
-                if not data:
-                    raise ConnectionLost(f"{what}: connection closed by the server")
-                self.replies.buffer += data
+            if sock.send(frames) != len(frames):
+                raise ConnectionLost(f"{what}: the requests did not fit the send buffer")
+            replies = [self._reply(sock, *p, deadline) for p in pending]
         except (ConnectionResetError, BrokenPipeError) as exc:
             self.close()
             raise ConnectionLost(f"{what}: connection closed by the server "
@@ -290,8 +282,33 @@ class ModbusTcpClient:
         except ConnectionLost:
             self.close()
             raise
-        if reply[0] & 0x80:
-            raise ModbusExceptionResponse(function, reply[1], what)
+        for reply, (_, function, _, what) in zip(replies, pending, strict=True):
+            if reply[0] & 0x80:
+                raise ModbusExceptionResponse(function, reply[1], what)
+        return replies
+
+    def _reply(self, sock: socket.socket, tid: int, function: int, length: int, what: str,
+               deadline: float) -> bytes:
+        """The reply to ``tid`` from the stream, by ``deadline``."""
+        late = False
+        while (reply := self.replies.find(tid, self.unit, function, length)) is None:
+            # past the deadline the socket gets one last look (a reply already waiting counts
+            # even if this process was descheduled): then it is a timeout, also while bytes
+            # that are no reply keep coming
+            if late:
+                got = self.replies.last_problem
+                raise DeviceTimeoutError(f"{what}: no reply within {self.timeout_s * 1000:g} ms"
+                                         + (f" (got {got})" if got else ""))
+            remaining = deadline - time.monotonic()
+            late = remaining <= 0
+            readable, _, _ = select.select([sock], [], [], max(0.0, remaining))
+            if not readable:
+                late = True
+                continue
+            data = sock.recv(4096)
+            if not data:
+                raise ConnectionLost(f"{what}: connection closed by the server")
+            self.replies.buffer += data
         return reply
 
     def read_bits(self, function: int, address: int, count: int) -> list[bool]:

@@ -20,22 +20,32 @@ Port = Annotated[int, Range(0, 65535)]
 Address = Annotated[int, Range(0, 65535)]
 
 
+DEFAULT_TIMEOUT_MS = 3.0
+
+
 class ModbusConfig(ReconnectConfig):
     """Where the PLC's MB_SERVER is, and how long to wait for it."""
 
     host: Text = "127.0.0.1"
     port: Port = 0
     unit_id: Annotated[int, Range(0, 255)] = 1
-    timeout_ms: Annotated[float, Range(0.1, 10000)] = 3.0
-    """Per request."""
+    timeout_ms: Annotated[float, Range(0.1, 10000)] | None = None
+    """Per request (a pipeline's requests together); default: half the I/O budget, at most
+    ``DEFAULT_TIMEOUT_MS`` (3 ms at a 10 ms cycle, 0.8 ms at 2 ms)."""
     io_budget_ms: Annotated[float, Range(0.1, 1e6)] | None = None
     """What one cycle's reads and writes may take, retries of a busy PLC included (default:
     80 % of the cycle)."""
 
-    timeout_s = Seconds("timeout_ms")
+    pipeline: bool = False
+    """Send each cycle's reads, and its writes, as one segment (``hil_devices.s7_modbus``)."""
 
     def io_budget_s(self, period_s: float) -> float:
         return float(self.io_budget_ms) / 1000 if self.io_budget_ms else 0.8 * period_s
+
+    def timeout_s(self, period_s: float) -> float:
+        if self.timeout_ms is not None:
+            return float(self.timeout_ms) / 1000
+        return min(DEFAULT_TIMEOUT_MS / 1000, self.io_budget_s(period_s) / 2)
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         period_ms = profile.cycle.period_ms
@@ -45,7 +55,7 @@ class ModbusConfig(ReconnectConfig):
         # a failing request ends its read or write, so a cycle that meets a dead PLC waits
         # for one timed-out read and one timed-out write (requests that are answered, however
         # slowly, are not bounded by this: a slow PLC shows as overruns, counted)
-        if 2 * self.timeout_ms > budget_ms:
+        if self.timeout_ms is not None and 2 * self.timeout_ms > budget_ms:
             yield "timeout_ms", (f"{self.timeout_ms:g} ms: twice that (a failed read and a "
                                  f"failed write) does not fit in the I/O budget of "
                                  f"{budget_ms:g} ms (modbus.io_budget_ms; the cycle is "

@@ -20,6 +20,12 @@ with ``ok`` False and the fault named; whether it stops the process is the progr
   a device fault.
 
 Each connection is checked before use: every read area once, and the coil span by FC 1.
+
+With ``modbus.pipeline = true`` the three reads go out in one TCP segment and their replies are
+taken in order, and so do the writes: two round trips a cycle instead of five. Modbus/TCP
+allows several transactions in flight; whether a PLC's server takes them is the PLC's (the
+shipped emulator does; a real MB_SERVER should be tried with ``hil bench`` first), so it is off
+unless the profile says so.
 """
 
 from __future__ import annotations
@@ -34,6 +40,11 @@ from hil_devices.modbus_tcp import (
     ConnectionLost,
     ModbusExceptionResponse,
     ModbusTcpClient,
+    decode_bits,
+    decode_registers,
+    read_request,
+    write_coils_request,
+    write_registers_request,
 )
 from hil_devices.plugins import IoMap, ModbusConfig
 
@@ -99,8 +110,8 @@ class S7ModbusDevice(Device):
         self.config = config
         self.io = io
         self.budget_s = config.io_budget_s(period_s)
-        self.client = ModbusTcpClient(config.host, config.port, config.unit_id,
-                                      config.timeout_s)
+        self.timeout_s = config.timeout_s(period_s)
+        self.client = ModbusTcpClient(config.host, config.port, config.unit_id, self.timeout_s)
         self.fault: str | None = None
         self.failures = 0
         self.timeouts_in_a_row = 0
@@ -209,7 +220,7 @@ class S7ModbusDevice(Device):
                 return request(*args)
             except ModbusExceptionResponse as exc:
                 if (exc.code != BUSY
-                        or time.monotonic() + BUSY_PAUSE_S + self.config.timeout_s > deadline):
+                        or time.monotonic() + BUSY_PAUSE_S + self.timeout_s > deadline):
                     raise
                 self.busy_retries += 1
                 time.sleep(BUSY_PAUSE_S)
@@ -230,9 +241,12 @@ class S7ModbusDevice(Device):
                 self.fault = f"connected to {self.config.host}:{self.config.port} again"
             return self._faulted()
         try:
-            bits = self._read_bits(self.di)
-            words = self._read_registers(self.ir, 4)
-            data = self._read_registers(self.hr, 3)
+            if self.config.pipeline:
+                bits, words, data = self._read_pipelined()
+            else:
+                bits = self._read_bits(self.di)
+                words = self._read_registers(self.ir, 4)
+                data = self._read_registers(self.hr, 3)
         except DeviceOperationError as exc:
             self._fail(exc, now)
             return self._faulted()
@@ -245,6 +259,16 @@ class S7ModbusDevice(Device):
             data={n: data[o] for n, o in self.hr.names.items()},
         )
         return self._last
+
+    def _read_pipelined(self) -> tuple[list[bool], list[int], list[int]]:
+        """The three reads in one segment, one round trip (``modbus.pipeline``)."""
+        batch = [(read_request(f, span.start, span.count),
+                  f"FC{f} address {span.start} count {span.count}") for span, f in self.reads]
+        replies = self._call(self.client.pipeline, batch)
+        (di, _), (ir, _), (hr, _) = self.reads
+        return (decode_bits(replies[0], di.count, batch[0][1]),
+                decode_registers(replies[1], ir.count, batch[1][1]),
+                decode_registers(replies[2], hr.count, batch[2][1]))
 
     def _faulted(self) -> InputImage:
         last = self._last
@@ -269,10 +293,20 @@ class S7ModbusDevice(Device):
         for name, offset in self.hr_out.names.items():
             data[offset] = outputs.data.get(name, 0) & 0xFFFF
         # heartbeat first: a tripped PLC watchdog is cleared before the valves are commanded
-        # (a trip clears the old commands: the coils written next are the ones that count)
+        # (a trip clears the old commands: the coils written next are the ones that count;
+        # pipelined, the server takes them in the order sent)
+        runs = [(start, [bool(outputs.bits[n]) for n in names]) for start, names in
+                self.coils.runs(set(outputs.bits) & set(self.coils.names))]
+        if self.config.pipeline:
+            batch = [(write_registers_request(self.hr_out.start, data),
+                      f"FC16 address {self.hr_out.start} count {len(data)}")]
+            batch += [(write_coils_request(start, values),
+                       f"FC15 address {start} count {len(values)}") for start, values in runs]
+            self._call(self.client.pipeline, batch)
+            return
         self._call(self.client.write_registers, self.hr_out.start, data)
-        for start, names in self.coils.runs(set(outputs.bits) & set(self.coils.names)):
-            self._call(self.client.write_coils, start, [bool(outputs.bits[n]) for n in names])
+        for start, values in runs:
+            self._call(self.client.write_coils, start, values)
 
     def _write_safe(self, outputs: OutputImage) -> None:
         """The safe state, over a fresh connection if the current one is gone (one attempt,

@@ -23,7 +23,8 @@ def device_for(server, *extra):
     p = profile.load(overrides=[f"modbus.port={server.port}", "cycle.period_ms=50",
                                 "modbus.timeout_ms=20", "modbus.io_budget_ms=45",
                                 "modbus.reconnect_delay_ms=20",
-                                "modbus.reconnect_delay_max_ms=160", *extra])
+                                "modbus.reconnect_delay_max_ms=160", "modbus.pipeline=false",
+                                *extra])
     d = S7ModbusDevice(modbus(p), io(p), p.cycle.period_s)
     d.configure()
     return d, p
@@ -245,3 +246,53 @@ def test_safe_state_over_a_fresh_connection_when_the_old_one_is_gone(plc):
     d.shutdown()
     assert coil_writes(server)[-1] == (0, [False, False, False, False, False, True])
     assert d.safe_write_error is None
+
+
+PIPELINED = "modbus.pipeline=true"
+
+
+def test_pipelined_reads_and_writes_keep_their_order_and_give_the_same_image(plc):
+    server = plc(lambda req: [good_reply(req, registers={0: 1234, 1: 4321})])
+    d, _ = device_for(server, PIPELINED)
+    d.activate()
+    server.requests.clear()
+    image = d.read()
+    assert image.ok and image.words == {"x_position": 1234, "y_position": 4321}
+    d.write(OutputImage({"x_extend": True, MAGNET: False}, {"heartbeat": 7, "lfd_phase": 2}))
+    functions = [r.function for r in server.requests]
+    assert functions[:3] == [2, 4, 3] and functions[3] == 16 and set(functions[4:]) == {15}
+    tids = [r.tid for r in server.requests]
+    assert tids == sorted(tids) and len(set(tids)) == len(tids)
+    d.shutdown()
+
+
+def test_an_exception_inside_a_pipeline_is_named_and_no_reply_is_left_behind(plc):
+    state = {"refuse": True}
+
+    def script(req):
+        return [exception_reply(req, 4) if req.function == 4 and state["refuse"]
+                else good_reply(req)]
+
+    server = plc(script)
+    d, _ = device_for(server, PIPELINED)
+    d.activate()
+    image = d.read()
+    assert not image.ok and "FC4 address 0 count 2: exception 4" in image.fault
+    state["refuse"] = False
+    assert d.read().ok
+    assert not d.client.rejected  # the FC3 reply after the exception was taken, not skipped
+    d.shutdown()
+
+
+def test_busy_inside_a_pipeline_is_asked_again(plc):
+    def script(req):
+        return [exception_reply(req, 6) if req.function == 4 and req.index < 6 else
+                good_reply(req)]
+
+    server = plc(script)
+    d, _ = device_for(server, PIPELINED, "modbus.timeout_ms=5")
+    d.activate()  # the probe: 4 requests, FC4 among them busy (a proper answer)
+    image = d.read()
+    assert image.ok, image.fault
+    assert d.busy_retries >= 1
+    d.shutdown()

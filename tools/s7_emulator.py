@@ -1,6 +1,7 @@
 """An S7-1500 running MB_SERVER, as any Modbus/TCP client sees it, with the gantry behind it.
 
-One process: a pymodbus server (SimDevice, unit identifier 1, bound to 127.0.0.1) and the plant
+One process: a pymodbus server (SimDevice, unit identifier 1, bound to 127.0.0.1; every request
+of a segment answered, in order: ``hil_tools.modbus_pipelining``) and the plant
 stepped in real time in the same asyncio loop, so the image never changes in the middle of a
 request. The address map comes from the profile:
 
@@ -25,11 +26,11 @@ from collections.abc import Sequence
 from typing import Any
 
 from hil_tools import serving
+from hil_tools.modbus_pipelining import PipelinedTcpServer
 from hil_tools.plugins import S7, EmulatedIo
 from hil_tools.station.plc import READ_ONLY, RealTime, Station
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ExceptionResponse, ModbusPDU
-from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from hil import profile as profile_mod
@@ -129,7 +130,7 @@ class S7Emulator:
 
 async def serve(profile: Profile, port: int, announce: bool = True) -> None:
     emulator = S7Emulator(profile)
-    server = ModbusTcpServer(emulator.device(), address=("127.0.0.1", port),
+    server = PipelinedTcpServer(emulator.device(), address=("127.0.0.1", port),
                              trace_pdu=emulator.trace_pdu, trace_connect=emulator.trace_connect)
     await server.serve_forever(background=True)
     transport: Any = server.transport

@@ -1,0 +1,69 @@
+"""A pymodbus TCP server that answers every request of a TCP segment, in order.
+
+pymodbus 3.x's server handles one frame per ``data_received``: of several requests that arrive
+in one segment (a client with transactions in flight, which Modbus Messaging on TCP/IP allows)
+it answers the first, and the rest only when more bytes come. Measured here (pymodbus 3.16.1):
+three reads sent in one segment got one reply. The handler below takes every complete frame of
+the buffer and answers them one after the other on a task of the connection, so replies keep
+the order of the requests (a write before a read is seen by the read).
+
+It plugs in through pymodbus's own hook for a new connection (``callback_new_connection``);
+the parsing, the datastore and the replies stay pymodbus's.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+from pymodbus.constants import ExcCodes
+from pymodbus.exceptions import ModbusIOException
+from pymodbus.pdu import ExceptionResponse, ModbusPDU
+from pymodbus.server import ModbusTcpServer
+from pymodbus.server.requesthandler import ServerRequestHandler
+from pymodbus.transaction import TransactionManager
+
+
+class PipelinedRequestHandler(ServerRequestHandler):
+    def __init__(self, *args: Any) -> None:
+        super().__init__(*args)
+        self._requests: asyncio.Queue[tuple[ModbusPDU, Any]] = asyncio.Queue()
+        self._answering: asyncio.Task[None] | None = None
+
+    def callback_data(self, data: bytes, addr: tuple[Any, ...] | None = None) -> int:
+        used = 0
+        while used < len(data):
+            try:
+                n = TransactionManager.callback_data(self, data[used:], addr)
+            except ModbusIOException as exc:  # as pymodbus answers a frame it cannot parse
+                code = 0x00 if exc.fcode is None else exc.fcode
+                self.server_send(ExceptionResponse(code, exception_code=ExcCodes.ILLEGAL_FUNCTION,
+                                                   device_id=exc.dev_id,
+                                                   transaction=exc.transaction_id), addr)
+                return len(data)
+            if n == 0:
+                break  # the rest of a frame is still on its way
+            used += n
+            if self.last_pdu is not None:
+                self._requests.put_nowait((self.last_pdu, self.last_addr))
+        if self._answering is None:
+            self._answering = self.loop.create_task(self._answer())
+        return used
+
+    async def _answer(self) -> None:
+        """One request after the other, in arrival order."""
+        while True:
+            self.last_pdu, self.last_addr = await self._requests.get()
+            await self.handle_request()
+
+    def callback_disconnected(self, exc: Exception | None) -> None:
+        if self._answering is not None:
+            self._answering.cancel()
+            self._answering = None
+        super().callback_disconnected(exc)
+
+
+class PipelinedTcpServer(ModbusTcpServer):
+    def callback_new_connection(self) -> PipelinedRequestHandler:
+        return PipelinedRequestHandler(self, self.trace_packet, self.trace_pdu,
+                                       self.trace_connect)
