@@ -17,10 +17,13 @@ protocol id it waits for more data until the timeout, and it logs every skipped 
 from __future__ import annotations
 
 import collections
+import contextlib
 import select
 import socket
 import struct
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass
 
 from hil.device import DeviceOperationError, DeviceTimeoutError
 
@@ -205,6 +208,16 @@ class ReplyFinder:
         self.last_problem = text
 
 
+@dataclass(frozen=True)
+class Pending:
+    """A request sent whose reply is still to be taken."""
+
+    tid: int
+    function: int
+    length: int
+    what: str
+
+
 class ModbusTcpClient:
     def __init__(self, host: str, port: int, unit: int, timeout_s: float) -> None:
         self.host, self.port, self.unit, self.timeout_s = host, port, unit, timeout_s
@@ -256,6 +269,10 @@ class ModbusTcpClient:
         TCP/IP, 4.2). All replies are waited for before an exception reply is raised (the
         first one), so none is left to arrive later; a timeout leaves the rest to be skipped
         by transaction id, as for one request."""
+        return self.collect(self.send(requests))
+
+    def send(self, requests: list[tuple[bytes, str]]) -> list[Pending]:
+        """Send requests in one segment without waiting; their replies by ``collect``."""
         sock = self.sock
         if sock is None:
             raise ConnectionLost(f"{requests[0][1]}: not connected")
@@ -263,15 +280,34 @@ class ModbusTcpClient:
         frames = bytearray()
         for pdu, what in requests:
             self._tid = (self._tid + 1) & 0xFFFF
-            pending.append((self._tid, pdu[0], reply_length(pdu), what))
+            pending.append(Pending(self._tid, pdu[0], reply_length(pdu), what))
             frames += encode_request(self._tid, self.unit, pdu)
+        with self._closing_on_error(requests[0][1]):
+            if sock.send(frames) != len(frames):
+                raise ConnectionLost(f"{requests[0][1]}: the requests did not fit the send "
+                                     f"buffer")
+        return pending
+
+    def collect(self, pending: list[Pending]) -> list[bytes]:
+        """The replies of requests sent, in order, within ``timeout_s`` from now; the first
+        exception reply raised once all are in."""
+        sock = self.sock
+        if sock is None:
+            raise ConnectionLost(f"{pending[0].what}: not connected")
         deadline = time.monotonic() + self.timeout_s
         self.replies.last_problem = None
-        what = requests[0][1]
+        with self._closing_on_error(pending[0].what):
+            replies = [self._reply(sock, p, deadline) for p in pending]
+        for reply, p in zip(replies, pending, strict=True):
+            if reply[0] & 0x80:
+                raise ModbusExceptionResponse(p.function, reply[1], p.what)
+        return replies
+
+    @contextlib.contextmanager
+    def _closing_on_error(self, what: str) -> Iterator[None]:
+        """A socket error or a lost connection closes the connection, named."""
         try:
-            if sock.send(frames) != len(frames):
-                raise ConnectionLost(f"{what}: the requests did not fit the send buffer")
-            replies = [self._reply(sock, *p, deadline) for p in pending]
+            yield
         except (ConnectionResetError, BrokenPipeError) as exc:
             self.close()
             raise ConnectionLost(f"{what}: connection closed by the server "
@@ -282,16 +318,12 @@ class ModbusTcpClient:
         except ConnectionLost:
             self.close()
             raise
-        for reply, (_, function, _, what) in zip(replies, pending, strict=True):
-            if reply[0] & 0x80:
-                raise ModbusExceptionResponse(function, reply[1], what)
-        return replies
 
-    def _reply(self, sock: socket.socket, tid: int, function: int, length: int, what: str,
-               deadline: float) -> bytes:
-        """The reply to ``tid`` from the stream, by ``deadline``."""
+    def _reply(self, sock: socket.socket, p: Pending, deadline: float) -> bytes:
+        """The reply to ``p`` from the stream, by ``deadline``."""
         late = False
-        while (reply := self.replies.find(tid, self.unit, function, length)) is None:
+        what = p.what
+        while (reply := self.replies.find(p.tid, self.unit, p.function, p.length)) is None:
             # past the deadline the socket gets one last look (a reply already waiting counts
             # even if this process was descheduled): then it is a timeout, also while bytes
             # that are no reply keep coming

@@ -30,8 +30,9 @@ class ModbusConfig(ReconnectConfig):
     port: Port = 0
     unit_id: Annotated[int, Range(0, 255)] = 1
     timeout_ms: Annotated[float, Range(0.1, 10000)] | None = None
-    """Per request (a pipeline's requests together); default: half the I/O budget, at most
-    ``DEFAULT_TIMEOUT_MS`` (3 ms at a 10 ms cycle, 0.8 ms at 2 ms)."""
+    """Per request (a pipeline's requests together); default: half the I/O budget (all of it
+    pipelined), at most ``DEFAULT_TIMEOUT_MS`` (3 ms at 10 ms; at 2 ms 0.8 ms, 1.6 ms
+    pipelined)."""
     io_budget_ms: Annotated[float, Range(0.1, 1e6)] | None = None
     """What one cycle's reads and writes may take, retries of a busy PLC included (default:
     80 % of the cycle)."""
@@ -45,7 +46,13 @@ class ModbusConfig(ReconnectConfig):
     def timeout_s(self, period_s: float) -> float:
         if self.timeout_ms is not None:
             return float(self.timeout_ms) / 1000
-        return min(DEFAULT_TIMEOUT_MS / 1000, self.io_budget_s(period_s) / 2)
+        return min(DEFAULT_TIMEOUT_MS / 1000, self.io_budget_s(period_s) / self.waits)
+
+    @property
+    def waits(self) -> int:
+        """Replies a cycle waits for, one after the other: a read and a write; pipelined,
+        the read only (the writes' replies come with it)."""
+        return 1 if self.pipeline else 2
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         period_ms = profile.cycle.period_ms
@@ -55,9 +62,11 @@ class ModbusConfig(ReconnectConfig):
         # a failing request ends its read or write, so a cycle that meets a dead PLC waits
         # for one timed-out read and one timed-out write (requests that are answered, however
         # slowly, are not bounded by this: a slow PLC shows as overruns, counted)
-        if self.timeout_ms is not None and 2 * self.timeout_ms > budget_ms:
-            yield "timeout_ms", (f"{self.timeout_ms:g} ms: twice that (a failed read and a "
-                                 f"failed write) does not fit in the I/O budget of "
+        if self.timeout_ms is not None and self.waits * self.timeout_ms > budget_ms:
+            yield "timeout_ms", (f"{self.timeout_ms:g} ms: "
+                                 + ("that (a failed read)" if self.pipeline else
+                                    "twice that (a failed read and a failed write)")
+                                 + " does not fit in the I/O budget of "
                                  f"{budget_ms:g} ms (modbus.io_budget_ms; the cycle is "
                                  f"{period_ms:g} ms)")
         yield from super().problems(profile)

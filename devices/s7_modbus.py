@@ -22,7 +22,9 @@ with ``ok`` False and the fault named; whether it stops the process is the progr
 Each connection is checked before use: every read area once, and the coil span by FC 1.
 
 With ``modbus.pipeline = true`` the three reads go out in one TCP segment and their replies are
-taken in order, and so do the writes: two round trips a cycle instead of five. Modbus/TCP
+taken in order, and so do the writes, whose replies are taken with the next cycle's reads (an
+exception reply to a write is named one cycle later): one round trip a cycle instead of five,
+and a request may wait the whole I/O budget. Modbus/TCP
 allows several transactions in flight; whether a PLC's server takes them is the PLC's (the
 shipped emulator does; a real MB_SERVER should be tried with ``hil bench`` first), so it is off
 unless the profile says so.
@@ -40,6 +42,7 @@ from hil_devices.modbus_tcp import (
     ConnectionLost,
     ModbusExceptionResponse,
     ModbusTcpClient,
+    Pending,
     decode_bits,
     decode_registers,
     read_request,
@@ -119,6 +122,8 @@ class S7ModbusDevice(Device):
         self.backoff = config.backoff()
         self._last = InputImage({}, {}, {}, ok=False, fault="not read yet")
         self._budget_end = 0.0
+        self.writes_in_flight: list[Pending] = []
+        """Pipelined writes whose replies come with the next read."""
 
     @property
     def connects(self) -> int:
@@ -152,6 +157,7 @@ class S7ModbusDevice(Device):
     def _connect(self, now: float, first: bool = False) -> bool:
         """Connect and check the map against the PLC; False (fault recorded, the connection
         closed: an unchecked one is never used) if it fails."""
+        self.writes_in_flight = []
         try:
             self.client.connect()
             self._probe()
@@ -168,6 +174,7 @@ class S7ModbusDevice(Device):
         return True
 
     def _lost(self, exc: DeviceOperationError, now: float) -> None:
+        self.writes_in_flight = []
         self.failures += 1
         self.fault = str(exc)
         self.timeouts_in_a_row = 0
@@ -261,10 +268,17 @@ class S7ModbusDevice(Device):
         return self._last
 
     def _read_pipelined(self) -> tuple[list[bool], list[int], list[int]]:
-        """The three reads in one segment, one round trip (``modbus.pipeline``)."""
+        """The three reads in one segment, one round trip (``modbus.pipeline``); the replies
+        to the last cycle's writes come first on the stream and are taken with them."""
         batch = [(read_request(f, span.start, span.count),
                   f"FC{f} address {span.start} count {span.count}") for span, f in self.reads]
-        replies = self._call(self.client.pipeline, batch)
+        earlier, self.writes_in_flight = self.writes_in_flight, []
+        try:
+            replies = self.client.collect(earlier + self.client.send(batch))[len(earlier):]
+        except ModbusExceptionResponse as exc:
+            if exc.code != BUSY:
+                raise
+            replies = self._call(self.client.pipeline, batch)
         (di, _), (ir, _), (hr, _) = self.reads
         return (decode_bits(replies[0], di.count, batch[0][1]),
                 decode_registers(replies[1], ir.count, batch[1][1]),
@@ -288,7 +302,8 @@ class S7ModbusDevice(Device):
         except DeviceOperationError as exc:
             self._fail(exc, time.monotonic())
 
-    def _send(self, outputs: OutputImage) -> None:
+    def _send(self, outputs: OutputImage, wait: bool = False) -> None:
+        """``wait``: pipelined too, take the replies now (else with the next read)."""
         data = [0] * self.hr_out.count
         for name, offset in self.hr_out.names.items():
             data[offset] = outputs.data.get(name, 0) & 0xFFFF
@@ -302,7 +317,10 @@ class S7ModbusDevice(Device):
                       f"FC16 address {self.hr_out.start} count {len(data)}")]
             batch += [(write_coils_request(start, values),
                        f"FC15 address {start} count {len(values)}") for start, values in runs]
-            self._call(self.client.pipeline, batch)
+            self.writes_in_flight += self.client.send(batch)
+            if wait:
+                earlier, self.writes_in_flight = self.writes_in_flight, []
+                self.client.collect(earlier)
             return
         self._call(self.client.write_registers, self.hr_out.start, data)
         for start, values in runs:
@@ -317,4 +335,4 @@ class S7ModbusDevice(Device):
                 self.client.connect()
             except DeviceOperationError as exc:
                 raise ConnectionLost(f"safe state not written: {exc}") from None
-        self._send(outputs)
+        self._send(outputs, wait=True)

@@ -41,7 +41,8 @@ def bad(tmp_path: Path, old: str, new: str) -> Path:
     ("old", "new", "message"),
     [
         ("period_ms = 10", "period_ms = \"fast\"", r"key cycle.period_ms: expected a number, got 'fast'"),
-        ("unit_id = 1", "unit_id = 1\ntimeout_ms = 3\nio_budget_ms = 4", r"key modbus.timeout_ms: 3 ms: twice that .* does not fit in the I/O budget of 4 ms .*the cycle is 10 ms"),
+        ("unit_id = 1", "unit_id = 1\ntimeout_ms = 3\nio_budget_ms = 2.5", r"key modbus.timeout_ms: 3 ms: that \(a failed read\) does not fit in the I/O budget of 2.5 ms .*the cycle is 10 ms"),
+        ("pipeline = true", "pipeline = false\ntimeout_ms = 3\nio_budget_ms = 4", r"key modbus.timeout_ms: 3 ms: twice that \(a failed read and a failed write\) does not fit in the I/O budget of 4 ms"),
         ("lf = 1.0", "lf = 0", r"key lfd.lf: 0 is outside \(0, 1\]"),
         ("trajectory = [\"k21\", \"k14\"]", "trajectory = [\"k21\", \"k19\"]", r"key lfd.trajectory: \['k21', 'k19'\]"),
         ("x_retract = 1 ", "x_retract = 0 ", r"key io.coils.x_retract: address 0 is already used by x_extend"),
@@ -120,12 +121,16 @@ def test_a_bad_profile_fails_the_json_schema_too(key, value):
 
 
 def test_the_request_timeout_follows_the_cycle_unless_set():
-    """Half the I/O budget (80 % of the cycle), at most 3 ms: 3 ms at 10 ms, 0.8 ms at 2 ms."""
+    """The I/O budget (80 % of the cycle; half of it unpipelined), at most 3 ms: 3 ms at
+    10 ms, 1.6 ms at 2 ms pipelined (the shipped profile), 0.8 ms not."""
     from hil_devices.plugins import ModbusConfig
 
-    for period_ms, expected_s in ((10, 0.003), (2, 0.0008), (20, 0.003)):
+    for period_ms, expected_s in ((10, 0.003), (2, 0.0016), (20, 0.003)):
         p = profile.load(overrides=[f"cycle.period_ms={period_ms}"])
         assert p.section("modbus", ModbusConfig).timeout_s(p.cycle.period_s) == \
             pytest.approx(expected_s)
     p = profile.load(overrides=["cycle.period_ms=2", "modbus.timeout_ms=0.5"])
     assert p.section("modbus", ModbusConfig).timeout_s(p.cycle.period_s) == 0.0005
+    p = profile.load(overrides=["cycle.period_ms=2", "modbus.pipeline=false"])
+    assert p.section("modbus", ModbusConfig).timeout_s(p.cycle.period_s) == \
+        pytest.approx(0.0008)

@@ -259,8 +259,11 @@ def test_pipelined_reads_and_writes_keep_their_order_and_give_the_same_image(plc
     image = d.read()
     assert image.ok and image.words == {"x_position": 1234, "y_position": 4321}
     d.write(OutputImage({"x_extend": True, MAGNET: False}, {"heartbeat": 7, "lfd_phase": 2}))
+    assert d.writes_in_flight  # their replies are taken with the next read
+    assert d.read().ok and not d.writes_in_flight
     functions = [r.function for r in server.requests]
-    assert functions[:3] == [2, 4, 3] and functions[3] == 16 and set(functions[4:]) == {15}
+    assert functions[:4] == [2, 4, 3, 16] and set(functions[4:-3]) == {15}
+    assert functions[-3:] == [2, 4, 3]
     tids = [r.tid for r in server.requests]
     assert tids == sorted(tids) and len(set(tids)) == len(tids)
     d.shutdown()
