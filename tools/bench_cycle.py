@@ -253,59 +253,89 @@ class PymodbusClient:
         self.client.close()
 
 
+def s7_device(port: int, *extra: str) -> S7ModbusDevice:
+    # a generous timeout: the bench measures the time of good requests, and a host stall
+    # must not turn one into a fault (the faults are counted and printed all the same)
+    config = profile_mod.load(overrides=[f"modbus.port={port}", "cycle.period_ms=200",
+                                         "cycle.max_cycle_ms=1000", "modbus.timeout_ms=50",
+                                         *extra])
+    device = S7ModbusDevice(config.section("modbus", ModbusConfig), config.section("io", IoMap),
+                            config.cycle.period_s)
+    device.configure()
+    device.activate()
+    return device
+
+
 def io_comparison(cycles: int) -> dict[str, Any]:
-    profile_mod.load()
+    """Per cycle (the five requests): the driver pipelined (one round trip) and sequential,
+    the raw client and pymodbus's client on the emulator, in rotating blocks; then the raw
+    client on pymodbus's plain server with the same map (what the emulator costs)."""
     emulator = Child(["emulate", "s7", "--port", "0"], LISTENING, "S7 emulator")
     try:
         port = emulator.port()
-        # a generous timeout: the bench measures the time of good requests, and a host stall
-        # must not turn one into a fault (the faults are counted and printed all the same)
-        config = profile_mod.load(overrides=[f"modbus.port={port}", "cycle.period_ms=200",
-                                             "cycle.max_cycle_ms=1000", "modbus.timeout_ms=50"])
-        modbus = config.section("modbus", ModbusConfig)
-        device = S7ModbusDevice(modbus, config.section("io", IoMap), config.cycle.period_s)
-        device.configure()
-        device.activate()
+        pipelined = s7_device(port, "modbus.pipeline=true")
+        sequential = s7_device(port, "modbus.pipeline=false")
         raw = RawClient(port)
         pym = PymodbusClient(port)
-        spans = {"di": (device.di.start, device.di.count), "ir": (device.ir.start,
-                 device.ir.count), "hr": (device.hr.start, device.hr.count),
-                 "hr_out": (device.hr_out.start, device.hr_out.count),
-                 "coils": (device.coils.start, device.coils.count)}
+        spans = {"di": (sequential.di.start, sequential.di.count),
+                 "ir": (sequential.ir.start, sequential.ir.count),
+                 "hr": (sequential.hr.start, sequential.hr.count),
+                 "hr_out": (sequential.hr_out.start, sequential.hr_out.count),
+                 "coils": (sequential.coils.start, sequential.coils.count)}
         outputs = OutputImage(dict.fromkeys(OUTPUT_BITS, False),
                               {"heartbeat": 1, "lfd_phase": 0})
-        driver_t: list[float] = []
-        raw_t: list[float] = []
-        pym_t: list[float] = []
+        times: dict[str, list[float]] = {"pipelined": [], "sequential": [], "raw": [],
+                                         "pymodbus": []}
         faults = 0
         block = 50
         clock = time.perf_counter
         for k in range(cycles // block):
+            who = ("pipelined", "sequential", "raw", "pymodbus")[k % 4]
             for _ in range(block):
                 outputs.data["heartbeat"] = (outputs.data["heartbeat"] + 1) & 0xFFFF
                 t0 = clock()
-                if k % 3 == 0:
+                if who in ("pipelined", "sequential"):
+                    device = pipelined if who == "pipelined" else sequential
                     image = device.read()
                     device.write(outputs)
-                    driver_t.append(clock() - t0)
                     faults += not image.ok
-                elif k % 3 == 1:
+                elif who == "raw":
                     raw.cycle(spans)
-                    raw_t.append(clock() - t0)
                 else:
                     pym.cycle(spans)
-                    pym_t.append(clock() - t0)
+                times[who].append(clock() - t0)
         raw.close()
         pym.close()
-        device.shutdown()
+        pipelined.shutdown()
+        sequential.shutdown()
     finally:
         emulator.stop()
-    d, r, m = percentiles(driver_t), percentiles(raw_t), percentiles(pym_t)
-    return {"driver_io_p50_us": d["p50_us"], "driver_io_p99_us": d["p99_us"],
-            "raw_io_p50_us": r["p50_us"], "raw_io_p99_us": r["p99_us"],
-            "pymodbus_io_p50_us": m["p50_us"], "pymodbus_io_p99_us": m["p99_us"],
-            "io_ratio_vs_raw": d["p50_us"] / r["p50_us"],
-            "pymodbus_ratio_vs_raw": m["p50_us"] / r["p50_us"], "driver_faults": faults}
+    plain = Child(["emulate", "s7", "--port", "0", "--plain"], LISTENING, "plain server")
+    try:
+        on_plain = RawClient(plain.port())
+        plain_t = []
+        for _ in range(cycles // 4):
+            t0 = time.perf_counter()
+            on_plain.cycle(spans)
+            plain_t.append(time.perf_counter() - t0)
+        on_plain.close()
+    finally:
+        plain.stop()
+    f = {who: percentiles(t) for who, t in times.items()}
+    pl = percentiles(plain_t)
+    raw50 = f["raw"]["p50_us"]
+    return {"driver_io_p50_us": f["sequential"]["p50_us"],
+            "driver_io_p99_us": f["sequential"]["p99_us"],
+            "pipelined_io_p50_us": f["pipelined"]["p50_us"],
+            "pipelined_io_p99_us": f["pipelined"]["p99_us"],
+            "raw_io_p50_us": raw50, "raw_io_p99_us": f["raw"]["p99_us"],
+            "pymodbus_io_p50_us": f["pymodbus"]["p50_us"],
+            "pymodbus_io_p99_us": f["pymodbus"]["p99_us"],
+            "plain_server_raw_io_p50_us": pl["p50_us"],
+            "io_ratio_vs_raw": f["sequential"]["p50_us"] / raw50,
+            "pipelined_ratio_vs_raw": f["pipelined"]["p50_us"] / raw50,
+            "emulator_ratio_vs_plain_server": raw50 / pl["p50_us"],
+            "pymodbus_ratio_vs_raw": f["pymodbus"]["p50_us"] / raw50, "driver_faults": faults}
 
 
 def publish_cost(period: float, cycles: int) -> dict[str, float]:
@@ -408,6 +438,11 @@ def run(args: argparse.Namespace) -> int:
           f"{r['driver_io_p99_us']:.0f}); raw socket client p50 {r['raw_io_p50_us']:.0f} us "
           f"(p99 {r['raw_io_p99_us']:.0f}); ratio {r['io_ratio_vs_raw']:.2f} "
           f"(target <= 1.3); driver faults {r['driver_faults']}")
+    print(f"pipelined (modbus.pipeline, one round trip): p50 {r['pipelined_io_p50_us']:.0f} us "
+          f"(p99 {r['pipelined_io_p99_us']:.0f}), {r['pipelined_ratio_vs_raw']:.2f} of the raw "
+          f"client's five; the raw client on pymodbus's plain server p50 "
+          f"{r['plain_server_raw_io_p50_us']:.0f} us: the emulator costs "
+          f"{r['emulator_ratio_vs_plain_server']:.2f}x of it")
     print(f"pymodbus sync client per cycle: p50 {r['pymodbus_io_p50_us']:.0f} us (p99 "
           f"{r['pymodbus_io_p99_us']:.0f}); ratio {r['pymodbus_ratio_vs_raw']:.2f} to the raw "
           f"client ({'within' if r['pymodbus_ratio_vs_raw'] <= 1.3 else 'over'} 1.3x)")

@@ -31,6 +31,7 @@ from hil_tools.plugins import S7, EmulatedIo
 from hil_tools.station.plc import READ_ONLY, RealTime, Station
 from pymodbus.constants import ExcCodes
 from pymodbus.pdu import ExceptionResponse, ModbusPDU
+from pymodbus.server import ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from hil import profile as profile_mod
@@ -128,17 +129,30 @@ class S7Emulator:
         st.connections = max(0, st.connections + (1 if connected else -1))
 
 
-async def serve(profile: Profile, port: int, announce: bool = True) -> None:
+async def serve(profile: Profile, port: int, announce: bool = True, plain: bool = False
+                ) -> None:
+    """``plain``: pymodbus's own server on the same map, with nothing behind it (no plant, no
+    watchdog, one request of a segment answered): the baseline ``hil bench cycle`` measures
+    the emulator against."""
     emulator = S7Emulator(profile)
-    server = PipelinedTcpServer(emulator.device(), address=("127.0.0.1", port),
-                             trace_pdu=emulator.trace_pdu, trace_connect=emulator.trace_connect)
+    if plain:
+        device = emulator.device()
+        server: ModbusTcpServer = ModbusTcpServer(
+            SimDevice(id=UNIT_ID, simdata=device.simdata), address=("127.0.0.1", port))
+    else:
+        server = PipelinedTcpServer(emulator.device(), address=("127.0.0.1", port),
+                                    trace_pdu=emulator.trace_pdu,
+                                    trace_connect=emulator.trace_connect)
     await server.serve_forever(background=True)
     transport: Any = server.transport
     if announce:
         serving.announce(transport.sockets[0].getsockname()[1])
     stop = serving.stop_on_signals()
     try:
-        await emulator.run_plant(stop)
+        if plain:
+            await stop.wait()
+        else:
+            await emulator.run_plant(stop)
     finally:
         await server.shutdown()
 
@@ -150,6 +164,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="station profile with the address map and the plant")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a profile value, e.g. plant.seed=3 (repeatable)")
+    parser.add_argument("--plain", action="store_true",
+                        help="pymodbus's plain server on the same map, nothing behind it "
+                             "(a baseline for benchmarks)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -159,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--port {args.port}: not a TCP port")
     profile.require(S7.sections)
     try:
-        asyncio.run(serve(profile, args.port))
+        asyncio.run(serve(profile, args.port, plain=args.plain))
     except OSError as exc:
         raise UserError(f"cannot listen on 127.0.0.1:{args.port}: {exc.strerror or exc}"
                         ) from None
