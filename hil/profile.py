@@ -149,10 +149,17 @@ class StationConfig(Table):
     start_timeout_s = Seconds("start_timeout_ms")
 
 
+OVERRUN_SPAN_MS = 50.0
+"""A cycle late for this long in a row (not one host stall: every cycle over its period) has
+lost its schedule: the watchdog's default, in time so that it means the same at any period."""
+
+
 class CycleConfig(Table):
     period_ms: Annotated[float, Range(0.5, 1000)]
     spin_us: Annotated[float, Range(0, 1e6)] = 200.0
-    max_consecutive_overruns: Annotated[int, Range(1, 2**31)] = 5
+    max_consecutive_overruns: Annotated[int, Range(1, 2**31)] | None = None
+    """Overruns in a row that trip the cycle watchdog; default: as many as span
+    ``OVERRUN_SPAN_MS`` of cycles, at least 5 (5 at 10 ms, 25 at 2 ms)."""
     max_cycle_ms: Annotated[float, Range(0.5, 1e6)] = 100.0
     io_fault_after_ms: Annotated[float, Range(0, 1e6)] = 150.0
     """How long the device may fail before the process faults (valves are safe meanwhile)."""
@@ -161,6 +168,12 @@ class CycleConfig(Table):
     spin_s = Seconds("spin_us")
     max_cycle_s = Seconds("max_cycle_ms")
     io_fault_after_s = Seconds("io_fault_after_ms")
+
+    @property
+    def overrun_limit(self) -> int:
+        if self.max_consecutive_overruns is not None:
+            return self.max_consecutive_overruns
+        return max(5, math.ceil(OVERRUN_SPAN_MS / self.period_ms - 1e-9))
 
     def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
         if self.spin_us > self.period_ms * 1000:

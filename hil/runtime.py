@@ -101,7 +101,7 @@ class Runtime:
         self.status_line = status_line
         self.injection = injection
         self.period = profile.cycle.period_s
-        self.watchdog = Watchdog(WatchdogConfig(profile.cycle.max_consecutive_overruns,
+        self.watchdog = Watchdog(WatchdogConfig(profile.cycle.overrun_limit,
                                                 profile.cycle.max_cycle_s))
         self.stats = CycleStats()
         self.schedule = Schedule(self.period, 0.0)

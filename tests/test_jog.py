@@ -160,3 +160,12 @@ def test_a_journal_with_jogs_replays_identically(tmp_path):
     assert r.returncode == 0, r.stdout + r.stderr
     assert "identical" in r.stdout
     assert "jog x+" in (tmp_path / "j.jsonl").read_text()
+
+
+def test_a_jog_held_against_the_rule_is_named_once_not_for_each_refresh():
+    def hook(rt):
+        if rt.program.phase is not Phase.DEMO_X:
+            rt.inbox.offer(b"jog x+", "page")  # held all along, refreshed every cycle
+    program, _ = run(hook, ["lfd.demonstration=\"teleoperation\""], max_s=3.0)
+    ignored = [t for t in texts(program) if t == "jog x+: ignored: no demonstration is running"]
+    assert len(ignored) == 1

@@ -134,3 +134,11 @@ def test_the_request_timeout_follows_the_cycle_unless_set():
     p = profile.load(overrides=["cycle.period_ms=2", "modbus.pipeline=false"])
     assert p.section("modbus", ModbusConfig).timeout_s(p.cycle.period_s) == \
         pytest.approx(0.0008)
+
+
+def test_the_watchdog_counts_50_ms_of_overruns_at_any_period_unless_set():
+    for period_ms, limit in ((10, 5), (20, 5), (2, 25), (1, 50), (3, 17)):
+        assert profile.load(overrides=[f"cycle.period_ms={period_ms}"]).cycle.overrun_limit \
+            == limit
+    p = profile.load(overrides=["cycle.period_ms=2", "cycle.max_consecutive_overruns=3"])
+    assert p.cycle.overrun_limit == 3

@@ -1,21 +1,23 @@
 """``hil bench can``: the CAN driver's receive path against python-can's bare socketcand bus.
 
 A hub and a sender process (the station's five frame types, round robin, at a fixed rate) run
-on loopback. The driver (``CanDevice.read``: drain, decode, range checks, staleness, image) and
-a bare python-can socketcand bus (``recv(timeout=0)`` until empty) are both clients of the hub,
-so they receive the same frames; every 10 ms cycle the driver reads, then the bare bus drains,
-and both are timed. Reported: frames per second each received, the per-cycle receive cost
-(median, p99) and the ratio of the medians, at the station's own traffic and on a busy bus. A
-third client drains the bare bus and decodes every frame with cantools: what a user would
-otherwise write, and the baseline of the target (the driver, which checks more, at most 1.0x
-of it; at most 1.5x of the bare bus that decodes nothing, at 2000 frames/s). ``--json`` prints
-one object with ``rx_ratio_vs_decoding_350``, ``rx_ratio_vs_decoding_2000``,
-``rx_ratio_vs_raw_350``, ``rx_ratio_vs_raw_2000`` and every figure under ``loads``.
+on loopback. Three clients of the hub receive the same frames: the driver (``CanDevice.read``:
+drain, decode, range checks, staleness, image), a bare python-can socketcand bus
+(``recv(timeout=0)`` until empty), and a bare bus that also decodes every frame with cantools
+(what a user would otherwise write: the baseline of the target). Every 10 ms cycle each drains
+what arrived, timed, in every order of the three in turn (whoever reads first may find a frame
+still arriving). Reported: frames per second each received, the per-cycle receive cost (median,
+p99) and the ratios of the medians, at the station's own traffic and on a busy bus. Targets:
+the driver, which checks more, at most 1.0x of the decoding client, and at most 1.5x of the
+bare bus at 2000 frames/s. ``--json`` prints one object with ``rx_ratio_vs_decoding_350``,
+``rx_ratio_vs_decoding_2000``, ``rx_ratio_vs_raw_350``, ``rx_ratio_vs_raw_2000`` and every
+figure under ``loads``.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import subprocess
 import sys
@@ -105,27 +107,33 @@ def measure_load(rate_hz: float, duration: float) -> dict[str, Any]:
         frames_before = device.frames
         start = time.perf_counter()
         next_cycle = start
-        while time.perf_counter() - start < duration:
-            next_cycle += PERIOD_S
-            # alternate who reads first, so neither always finds the data already complete
-            first_driver = len(driver_t) % 2 == 0
-            if not first_driver:
-                t0 = time.perf_counter()
-                while raw.recv(timeout=0) is not None:
-                    raw_frames += 1
-                raw_t.append(time.perf_counter() - t0)
+        def read_driver() -> None:
             t0 = time.perf_counter()
             device.read()
             driver_t.append(time.perf_counter() - t0)
-            if first_driver:
-                t0 = time.perf_counter()
-                while raw.recv(timeout=0) is not None:
-                    raw_frames += 1
-                raw_t.append(time.perf_counter() - t0)
+
+        def read_raw() -> None:
+            nonlocal raw_frames
+            t0 = time.perf_counter()
+            while raw.recv(timeout=0) is not None:
+                raw_frames += 1
+            raw_t.append(time.perf_counter() - t0)
+
+        def read_decoding() -> None:
             t0 = time.perf_counter()
             for m in iter(lambda: decoding.recv(timeout=0), None):
                 db.decode_message(m.arbitration_id, bytes(m.data), decode_choices=False)
             decode_t.append(time.perf_counter() - t0)
+
+        # every order of the three in turn: whoever reads first may find a frame still
+        # arriving, whoever reads last finds more of the cycle's frames complete
+        orders = list(itertools.permutations((read_driver, read_raw, read_decoding)))
+        cycle = 0
+        while time.perf_counter() - start < duration:
+            next_cycle += PERIOD_S
+            for read in orders[cycle % len(orders)]:
+                read()
+            cycle += 1
             time.sleep(max(0.0, next_cycle - time.perf_counter()))
         elapsed = time.perf_counter() - start
         driver_frames = device.frames - frames_before

@@ -5,10 +5,13 @@ in one segment (a client with transactions in flight, which Modbus Messaging on 
 it answers the first, and the rest only when more bytes come. Measured here (pymodbus 3.16.1):
 three reads sent in one segment got one reply. The handler below takes every complete frame of
 the buffer and answers them one after the other on a task of the connection, so replies keep
-the order of the requests (a write before a read is seen by the read).
+the order of the requests (a write before a read is seen by the read), each with its own
+request's transaction id.
 
 It plugs in through pymodbus's own hook for a new connection (``callback_new_connection``);
-the parsing, the datastore and the replies stay pymodbus's.
+the parsing, the datastore and the replies stay pymodbus's. Measured with a raw client that
+cuts each batch inside a frame (``tests/integration/test_emulator.py``): pymodbus's handler
+answered the first request and then nothing more on that connection; this one answers all.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import asyncio
 from typing import Any
 
 from pymodbus.constants import ExcCodes
-from pymodbus.exceptions import ModbusIOException
+from pymodbus.exceptions import ModbusIOException, NoSuchIdException
 from pymodbus.pdu import ExceptionResponse, ModbusPDU
 from pymodbus.server import ModbusTcpServer
 from pymodbus.server.requesthandler import ServerRequestHandler
@@ -51,10 +54,31 @@ class PipelinedRequestHandler(ServerRequestHandler):
         return used
 
     async def _answer(self) -> None:
-        """One request after the other, in arrival order."""
+        """One request after the other, in arrival order. Each reply is made from the request
+        taken off the queue, never from ``last_pdu`` (pymodbus's ``handle_request`` reads that
+        again after its await, when the next frame may have replaced it: the reply then went
+        out with the next request's transaction id)."""
         while True:
-            self.last_pdu, self.last_addr = await self._requests.get()
-            await self.handle_request()
+            request, addr = await self._requests.get()
+            try:
+                response = await request.datastore_update(self.server.context, request.dev_id)
+            except NoSuchIdException:
+                response = ExceptionResponse(request.function_code,
+                                             ExcCodes.GATEWAY_NO_RESPONSE)
+            except Exception:  # as pymodbus answers a datastore that fails
+                response = ExceptionResponse(request.function_code, ExcCodes.DEVICE_FAILURE)
+            response.transaction_id = request.transaction_id
+            response.dev_id = request.dev_id
+            self.server_send(response, addr)
+
+    def send(self, data: bytes, addr: tuple[Any, ...] | None = None) -> None:
+        """Send a reply keeping what has been received of the next request: pymodbus's
+        transport empties its receive buffer on every send (right for a client, which drops
+        stale bytes before it asks), so a request half arrived while a reply went out was cut
+        and the stream lost its framing ("Invalid Modbus protocol id"), for good."""
+        received = self.recv_buffer
+        super().send(data, addr)
+        self.recv_buffer = received
 
     def callback_disconnected(self, exc: Exception | None) -> None:
         if self._answering is not None:

@@ -31,6 +31,7 @@ class PageJog:
         self.until = -1
         """The last slot the jog drives without a refresh."""
         self._joystick_ignored = False
+        self._refused: tuple[Jog, str] | None = None
 
     @property
     def active(self) -> bool:
@@ -40,23 +41,31 @@ class PageJog:
                 joystick_held: bool) -> None:
         """A jog command of this cycle; ``demonstrating``: the axis of the DEMO phase now."""
         if jog.axis is None:
+            self._refused = None
             if self.active:
                 self._end("released")
             return
         if demonstrating != jog.axis:
-            self.log(f"{jog.text}: ignored: " + (f"the phase demonstrates {demonstrating}"
-                                                 if demonstrating else
-                                                 "no demonstration is running"))
+            self._refuse(jog, "ignored: " + (f"the phase demonstrates {demonstrating}"
+                                             if demonstrating else
+                                             "no demonstration is running"))
             return
         if not self.active and joystick_held:
-            self.log(f"{jog.text}: refused: the joystick is held")
+            self._refuse(jog, "refused: the joystick is held")
             return
+        self._refused = None
         if (jog.axis, jog.direction) != (self.axis, self.direction):
             self.axis, self.direction = jog.axis, jog.direction
             self._joystick_ignored = False
             self.log(f"{jog.text}: the HMI drives {jog.axis} (dead-man "
                      f"{self.timeout_slots} cycles)")
         self.until = slot + self.timeout_slots
+
+    def _refuse(self, jog: Jog, why: str) -> None:
+        """Said once for a jog held against the rule, not for each of its refreshes."""
+        if self._refused != (jog, why):
+            self._refused = (jog, why)
+            self.log(f"{jog.text}: {why}")
 
     def drive(self, axis: str, slot: int, plus: bool, minus: bool) -> tuple[bool, bool]:
         """The plus/minus the stroke sees this cycle: the jog's while it lasts, else the

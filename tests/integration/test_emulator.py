@@ -85,3 +85,66 @@ def test_the_test_bench_pushes_the_carriage_through_a_register(client):
     client.write_register(IO.holding_registers["push_y"], 0x10000 - 600, device_id=1)
     back = sum(y_mm(client) for _ in range(5)) / 5
     assert back - before == pytest.approx(0.0, abs=1.5)
+
+
+def test_requests_in_flight_are_all_answered_in_order_each_with_its_transaction_id():
+    """Batches of four requests, two batches in flight at a time, each sent in two pieces cut
+    inside a frame (so a frame is half there while the one before is being answered), by a
+    raw socket (not the project's client): every reply comes, in order, with its own
+    request's transaction id and function, and a read after a write in the same batch sees
+    the write."""
+    import socket
+    import struct
+    import time
+
+    emulator, port = start_emulator()
+    sock = socket.create_connection(("127.0.0.1", port), timeout=5)
+    hb = IO.holding_registers["heartbeat"]
+
+    def adu(tid, pdu):
+        return struct.pack(">HHHB", tid, 0, len(pdu) + 1, 1) + pdu
+
+    def batch(n):
+        base = 4 * n
+        return [(base + 1, struct.pack(">BHHBH", 16, hb, 1, 2, n & 0xFFFF)),
+                (base + 2, struct.pack(">BHH", 2, 0, 16)),
+                (base + 3, struct.pack(">BHH", 4, 0, 2)),
+                (base + 4, struct.pack(">BHH", 3, hb, 1))]
+
+    buffer = b""
+
+    def replies(count):
+        nonlocal buffer
+        out = []
+        while len(out) < count:
+            while len(buffer) < 6 or len(buffer) < 6 + struct.unpack_from(">H", buffer, 4)[0]:
+                chunk = sock.recv(65536)
+                assert chunk, "the emulator closed the connection"
+                buffer += chunk
+            size = 6 + struct.unpack_from(">H", buffer, 4)[0]
+            out.append(buffer[:size])
+            buffer = buffer[size:]
+        return out
+
+    def send(n):
+        data = b"".join(adu(t, p) for t, p in sent[n])
+        cut = 13 + n % 20  # inside the second frame
+        sock.sendall(data[:cut])
+        time.sleep(0.0003)
+        sock.sendall(data[cut:])
+
+    try:
+        batches = 400
+        sent = [batch(n) for n in range(batches)]
+        send(0)
+        for n in range(batches):
+            if n + 1 < batches:  # the next batch goes out before this one is answered
+                send(n + 1)
+            got = replies(4)
+            for (tid, pdu), reply in zip(sent[n], got, strict=True):
+                assert struct.unpack_from(">H", reply)[0] == tid, (n, reply.hex())
+                assert reply[7] == pdu[0], (n, reply.hex())  # its function, no exception
+            assert struct.unpack_from(">H", got[3], 9)[0] == n & 0xFFFF  # the write before it
+    finally:
+        sock.close()
+        emulator.stop()

@@ -176,6 +176,8 @@ def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
     # the HMI dies while X- is held (no jog off from anyone): the bridge's dead-man ends it
     since = watcher.count()
     page = open_page(browser, url)
+    page.wait_for_function("document.getElementById('phase').textContent === 'DEMO_X'",
+                           timeout=5_000)
     page.hover("#jog-x-minus")
     page.mouse.down()
     watcher.wait_event(r"^jog x-: the HMI drives x", 5, since)
