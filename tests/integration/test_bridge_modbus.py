@@ -156,3 +156,26 @@ def test_plots_were_written(run):
 def test_replay_of_a_bad_file_is_one_line(args):
     r = subprocess.run([*HIL, *args], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_the_process_at_a_2_ms_cycle_over_the_emulator(tmp_path):
+    """``--set cycle.period_ms=2`` on the default profile (the S7 emulator, pipelined I/O,
+    the request timeout 1.6 ms from the cycle): the simulated demonstration and the imitation
+    complete within the plant's bound; the journal's slot clock runs at 2 ms. (How many slots
+    a busy host makes the cycle skip is a figure of ``hil run``'s summary, not asserted.)"""
+    r = subprocess.run([*HIL, "run", "--set", "cycle.period_ms=2", "--set",
+                        'lfd.demonstration="simulation"', "--no-plots", "--quiet", "--out",
+                        str(tmp_path), "--timeout", "120"], capture_output=True, text=True,
+                       timeout=180)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "summary.json").read_text())
+    bound = workpiece_bound_mm(profile.load())
+    for state in s["imitation"]:
+        assert not state["timed_out"]
+        assert all(abs(e) <= bound for e in state["workpiece_error_mm"]), state
+    header, records = read_journal(tmp_path / "journal.jsonl")
+    assert header["profile"]["cycle"]["period_ms"] == 2
+    slots = [rec["slot"] for rec in records]
+    assert slots == sorted(slots) and len(set(slots)) == len(slots)
+    span_s = records[-1]["t"] - records[0]["t"]
+    assert span_s == pytest.approx((slots[-1] - slots[0]) * 0.002, rel=0.01)  # on schedule
