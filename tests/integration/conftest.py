@@ -47,6 +47,31 @@ def no_process_left_behind():
     assert not left, f"processes left behind by the tests: {left}"
 
 
+WANTS_DEFAULT_RUN = pytest.StashKey[bool]()
+
+
+def pytest_collection_modifyitems(config, items):
+    """Start the default run only if a selected test looks at it: a test of a module that
+    says ``LOOKS_AT_DEFAULT_RUN = "its fixture's name"`` and asks for that fixture."""
+    config.stash[WANTS_DEFAULT_RUN] = any(
+        getattr(getattr(item, "module", None), "LOOKS_AT_DEFAULT_RUN", None)
+        in getattr(item, "fixturenames", ()) for item in items)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def default_run(request, tmp_path_factory, no_process_left_behind):
+    """The default profile's run, started with the session where a selected test needs it
+    (``integration.default_run``)."""
+    if not request.config.stash.get(WANTS_DEFAULT_RUN, False):
+        yield None
+        return
+    from integration.default_run import DefaultRun
+
+    run = DefaultRun(tmp_path_factory.mktemp("default-run"))
+    yield run
+    run.close()
+
+
 @pytest.fixture
 def procs():
     """What a test started (processes, clients): stopped or closed after it, last first."""

@@ -13,43 +13,16 @@ from hil import profile
 from hil.journal import seal, unseal
 from integration.procs import (
     HIL,
-    MARGIN_S,
-    TELEOP_RUN_S,
-    Events,
-    Process,
     read_journal,
-    telemetry_endpoint,
 )
+
+LOOKS_AT_DEFAULT_RUN = "run"
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run")
-    bridge = Process(["run", "--out", str(out), "--timeout", str(TELEOP_RUN_S)], "bridge",
-                     log=out / "bridge.log")
-    watcher = events = None
-    try:
-        endpoint = telemetry_endpoint(bridge)
-        watcher = Process(["watch", "--connect", endpoint, "--json", "--until-summary",
-                           "--duration", str(TELEOP_RUN_S + MARGIN_S)], "watcher", log=out / "watch.jsonl")
-        events = Events(endpoint)
-        events.wait_event(r"phase DEMO_X", 30)
-        queried = {"profile": events.get("hil/gantry1/profile"),
-                   "schema": events.get("hil/gantry1/profile/schema"),
-                   "status": events.get("hil/gantry1/status")}
-        rc = bridge.wait(TELEOP_RUN_S + MARGIN_S)
-        watcher_rc = watcher.wait(60)
-        yield {"out": out, "rc": rc, "watcher_rc": watcher_rc, "bridge": bridge,
-               "summary": json.loads((out / "summary.json").read_text()),
-               "watched": [json.loads(x) for x in (out / "watch.jsonl").read_text().splitlines()
-                           if x.startswith("{")],
-               "queried": queried, "events": events}
-    finally:
-        for p in (bridge, watcher):
-            if p is not None:
-                p.stop()
-        if events is not None:
-            events.close()
+def run(default_run):
+    """The default profile's run, started with the session (``integration.default_run``)."""
+    return default_run.get()
 
 
 def test_run_completes_over_modbus(run):
