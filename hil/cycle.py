@@ -182,6 +182,7 @@ class CycleStats:
         return {
             "stages": self.stages.report(last),
             "overruns_by_cause": dict(self.stages.overruns_by_cause),
+            "skipped_by_cause": dict(self.stages.skipped_by_cause),
             "cycles": self.cycles,
             "slots": schedule.slot,
             "skipped_slots": schedule.skipped,
@@ -222,6 +223,8 @@ class StageTimes:
         self.wall = {name: Samples() for name in STAGES}
         self.cpu = {name: Samples() for name in STAGES}
         self.overruns_by_cause: dict[str, int] = {}
+        self.skipped_by_cause: dict[str, int] = {}
+        """Slots skipped after the overruns of each cause."""
         self._current: str | None = None
         self._t0 = self._c0 = 0.0
         self._cycle: dict[str, tuple[float, float]] = {}
@@ -243,8 +246,9 @@ class StageTimes:
             self.cpu[name].add(used)
             self._cycle[name] = (wall, used)
 
-    def overrun(self, lateness: float) -> str:
-        """Count the cause of this cycle's overrun (see the class doc) and return it."""
+    def overrun(self, lateness: float, skipped: int = 0) -> str:
+        """Count the cause of this cycle's overrun (see the class doc) and the slots it made
+        the schedule skip; return the cause."""
         cycle, self._cycle = self._cycle, {}
         work = sum(wall for wall, _ in cycle.values())
         if not cycle or lateness > work:
@@ -255,6 +259,7 @@ class StageTimes:
             off_cpu = stage not in IO_STAGES and used < OFF_CPU * wall
             cause = "host" if off_cpu else stage
         self.overruns_by_cause[cause] = self.overruns_by_cause.get(cause, 0) + 1
+        self.skipped_by_cause[cause] = self.skipped_by_cause.get(cause, 0) + skipped
         return cause
 
     def next_cycle(self) -> None:

@@ -363,8 +363,10 @@ def print_summary(summary: dict[str, Any], say: Callable[[str], None]) -> None:
         f"max {s['lateness_max_us']:.0f} us, I/O p50 {s['io_p50_us']:.0f} us "
         f"p99 {s['io_p99_us']:.0f} us")
     if s.get("overruns_by_cause"):
-        say("overruns by cause: " + ", ".join(f"{cause} {n}" for cause, n in
-                                              sorted(s["overruns_by_cause"].items())))
+        skipped = s.get("skipped_by_cause", {})
+        say("overruns by cause (slots skipped): " + ", ".join(
+            f"{cause} {n} ({skipped.get(cause, 0)})"
+            for cause, n in sorted(s["overruns_by_cause"].items())))
     if "telemetry" in summary:
         t = summary["telemetry"]
         say(f"telemetry: {t['published']} samples published, {t['dropped']} dropped, "

@@ -223,9 +223,9 @@ class Runtime:
         stats.work.add(end - start)
         stats.cycles += 1
         overruns = schedule.overruns
-        schedule.finish(end)
+        skipped = schedule.finish(end)
         if schedule.overruns > overruns:
-            stats.stages.overrun(start - deadline)
+            stats.stages.overrun(start - deadline, skipped)
         else:
             stats.stages.next_cycle()
         reason = self.watchdog.check(schedule, end - start)

@@ -103,6 +103,11 @@ def test_runtime_skips_counts_and_trips_the_watchdog_in_virtual_time():
     stats = rt.run(max_seconds=0.3)
     assert stats["skipped_slots"] == 2 + 3
     assert stats["overruns"] == 4
+    # every overrun and every slot it skipped is owed to one cause (which one is measured on
+    # the wall and CPU clocks, not on this virtual one)
+    assert sum(stats["overruns_by_cause"].values()) == 4
+    assert sum(stats["skipped_by_cause"].values()) == 5
+    assert set(stats["skipped_by_cause"]) == set(stats["overruns_by_cause"])
     # FAULT, then HOLD (the condition is gone) until an operator resumes
     assert program.phase.name == "HOLD"
     assert program.fault == "cycle watchdog: 3 overruns in a row"
@@ -150,8 +155,9 @@ def test_an_overrun_is_owed_to_its_stage_or_to_the_host(monkeypatch, stage, wall
         times.enter(name)
         fake.spend(wall, cpu) if name == stage else fake.spend(0.0001, 0.0001)
     times.end_cycle()
-    assert times.overrun(lateness) == cause
+    assert times.overrun(lateness, skipped=3) == cause
     assert times.overruns_by_cause == {cause: 1}
+    assert times.skipped_by_cause == {cause: 3}
     report = times.report()
     assert report[stage]["wall_max_us"] == pytest.approx(wall * 1e6)
     assert report[stage]["cpu_max_us"] == pytest.approx(cpu * 1e6)
