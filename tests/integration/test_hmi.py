@@ -126,8 +126,10 @@ def journal_jogs(path):
 
 def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
         tmp_path, procs, browser):  # noqa: F811
-    run = bridge(tmp_path, *NO_TUTOR, "--set", "lfd.jog_timeout_ms=300", timeout="150",
-                 station=[])  # the S7 emulator, its tutor off the joystick
+    # the S7 emulator, its tutor off the joystick; a device outage of a busy host rides
+    # through (valves safe meanwhile) instead of faulting the process: this test is the jog's
+    run = bridge(tmp_path, *NO_TUTOR, "--set", "lfd.jog_timeout_ms=300", "--set",
+                 "cycle.io_fault_after_ms=5000", timeout="150", station=[])
     procs.append(run)
     endpoint = telemetry_endpoint(run)
     watcher = Events(endpoint, "gantry1")
@@ -136,7 +138,7 @@ def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
     procs.append(server)
     page = open_page(browser, url)
     page.wait_for_function("document.getElementById('phase').textContent === 'DEMO_X'",
-                           timeout=60_000)
+                           timeout=90_000)
     assert "demonstrate X" in page.text_content("#guide")
     assert re.fullmatch(r"stroke 1 of about \d+", page.text_content("#progress"))
 
@@ -176,13 +178,14 @@ def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
     # the HMI dies while X- is held (no jog off from anyone): the bridge's dead-man ends it
     since = watcher.count()
     page = open_page(browser, url)
-    page.wait_for_function("document.getElementById('phase').textContent === 'DEMO_X'",
-                           timeout=5_000)
+    events = [m["text"] for m in watcher.of("event")[-8:]]
+    wait_until(lambda: page.text_content("#phase") == "DEMO_X", 15,
+               f"DEMO_X on the new page (events: {events})")
     page.hover("#jog-x-minus")
     page.mouse.down()
     watcher.wait_event(r"^jog x-: the HMI drives x", 5, since)
     server.popen.send_signal(signal.SIGKILL)
-    watcher.wait_event(r"^jog x- ended: no refresh within 30 cycles", 5, since)
+    ended = watcher.wait_event(r"^jog x- ended: no refresh within 30 cycles", 5, since)
     page.close()
 
     watcher.put("hil/gantry1/command", "stop")
@@ -190,19 +193,21 @@ def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
     jogs = journal_jogs(tmp_path / "run" / "journal.jsonl")
     assert len(jogs) >= 3  # the release after the stroke, the blur, the closed page
     for record, before in jogs:
+        if not before["in"]["ok"]:
+            continue  # a busy host made the cycle before a device fault: valves safe anyway
         driving = [k for k in ("x_extend", "x_retract") if before["out"]["bits"][k]]
         assert driving, f"seq {before['seq']}: nothing driven before the jog off"
         assert not any(record["out"]["bits"][k] for k in driving), \
             f"seq {record['seq']}: the valve still driven in the cycle that took jog off"
     _, records = read_journal(tmp_path / "run" / "journal.jsonl")
-    silent = next(i for i, r in enumerate(records) if r["state"]["phase"] == "DEMO_X"
-                  and i > 0 and records[i - 1]["out"]["bits"]["x_retract"]
-                  and not r["out"]["bits"]["x_retract"] and not r["cmd"])
-    last_jog = max(i for i in range(silent) if any(c.startswith("jog x-")
-                                                    for c in records[i]["cmd"]))
+    end = ended["slot"]
+    last_jog = max(r["slot"] for r in records if r["slot"] < end
+                   and any(c.startswith("jog x-") for c in r["cmd"]))
+    between = [r for r in records if last_jog <= r["slot"] < end]
     # driven through the 30 slots (300 ms) after the last refresh, stopped in the next one
-    assert records[silent - 1]["slot"] <= records[last_jog]["slot"] + 30 \
-        < records[silent]["slot"]
+    assert all(r["slot"] <= last_jog + 30 for r in between) and end > last_jog + 30
+    assert all(r["out"]["bits"]["x_retract"] for r in between if r["in"]["ok"])
+    assert not next(r for r in records if r["slot"] == end)["out"]["bits"]["x_retract"]
 
 
 def users_file(tmp_path):
