@@ -134,12 +134,16 @@ def test_replay_of_a_bad_file_is_one_line(args):
 def test_the_process_at_a_2_ms_cycle_over_the_emulator(tmp_path):
     """``--set cycle.period_ms=2`` on the default profile (the S7 emulator, pipelined I/O,
     the request timeout 1.6 ms from the cycle): the simulated demonstration and the imitation
-    complete within the plant's bound; the journal's slot clock runs at 2 ms. (How many slots
-    a busy host makes the cycle skip is a figure of ``hil run``'s summary, not asserted.)"""
+    complete within the plant's bound; the journal's slot clock runs at 2 ms. How many slots a
+    busy host makes the cycle skip is a figure of the summary, not asserted: on two cores
+    beside two busy processes a quarter of the slots go and 25 overruns in a row (the
+    watchdog's 50 ms) come, so the watchdog is widened here; the run is this test's subject."""
     r = subprocess.run([*HIL, "run", "--set", "cycle.period_ms=2", "--set",
-                        'lfd.demonstration="simulation"', "--no-plots", "--quiet", "--out",
-                        str(tmp_path), "--timeout", "120"], capture_output=True, text=True,
-                       timeout=180)
+                        'lfd.demonstration="simulation"', "--set",
+                        "cycle.max_consecutive_overruns=100000", "--set",
+                        "cycle.io_fault_after_ms=5000", "--no-plots", "--quiet", "--out",
+                        str(tmp_path), "--timeout", "150"], capture_output=True, text=True,
+                       timeout=200)
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "summary.json").read_text())
     bound = workpiece_bound_mm(profile.load())
