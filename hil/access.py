@@ -183,6 +183,12 @@ def configure(config: zenoh.Config, telemetry: TelemetryConfig, base: Path,
         config.insert_json5("transport/link/tls", json.dumps(tls_config(telemetry.tls, base)))
 
 
+def command_key(station: str, user: str | None) -> str:
+    """Where ``user`` puts commands for ``station``: their own key where they are known,
+    so the station can tell who sent it (see the module doc)."""
+    return f"hil/{station}/{COMMAND}" + (f"/{user}" if user else "")
+
+
 def command_sender(key: str, prefix: str, authenticated: bool) -> str:
     """Who sent a command, from the key it came on (see the module doc)."""
     user = key[len(f"{prefix}/{COMMAND}/"):] if key.startswith(f"{prefix}/{COMMAND}/") else ""

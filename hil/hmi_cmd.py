@@ -76,7 +76,7 @@ class Operator:
             self.may_command, self.why = False, f"{self.user} is a viewer"
 
     def key(self, station: str) -> str:
-        return f"hil/{station}/{access.COMMAND}" + (f"/{self.user}" if self.user else "")
+        return access.command_key(station, self.user)
 
 
 class Hub:

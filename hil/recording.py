@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import ipaddress
 import json
-import threading
 import time
 from pathlib import Path
-from typing import Any
 
 import foxglove
 
@@ -53,9 +51,7 @@ class Recorder:
                  metadata: dict[str, str] | None = None) -> None:
         self.started_ns = time.time_ns() if started_ns is None else started_ns
         self.period_ns = round(period_s * 1e9)
-        self.logged = 0
         self._last_slot = 0
-        self._lock = threading.Lock()
         self._context = foxglove.Context()
         self._channels = {
             kind: foxglove.Channel(f"hil/{station}/{kind}", message_encoding="json",
@@ -98,20 +94,13 @@ class Recorder:
         else:
             self._last_slot = max(self._last_slot, slot)
         self._channels[kind].log(text, log_time=self.started_ns + slot * self.period_ns)
-        self.logged += 1
-
-    def log_json(self, kind: str, message: dict[str, Any]) -> None:
-        slot = message.get("slot")
-        self.log(kind, json.dumps(message, separators=(",", ":")),
-                 slot if isinstance(slot, int) else None)
 
     def close(self) -> None:
         """Finish the MCAP file (its summary and index) and stop the live server; twice is
         fine."""
-        with self._lock:
-            if self._writer is not None:
-                self._writer.close()
-                self._writer = None
-            if self.server is not None:
-                self.server.stop()
-                self.server = None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if self.server is not None:
+            self.server.stop()
+            self.server = None

@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         command = parse(text, lengths)
     except CommandError as exc:
         raise UserError(f"command {exc}") from None
-    key = f"hil/{station}/{access.COMMAND}" + (f"/{user}" if user else "")
+    key = access.command_key(station, user)
     session = client_session(args)
     events = session.declare_subscriber(f"hil/{station}/event",
                                         zenoh.handlers.FifoChannel(1024))

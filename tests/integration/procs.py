@@ -66,6 +66,13 @@ def start_emulator(*args: str, port: int = 0) -> tuple[Process, int]:
     return p, int(m.group(1))
 
 
+def users_file(tmp_path: Path) -> Path:
+    """A Zenoh users file with an operator ``op`` and a viewer ``view``."""
+    path = tmp_path / "users.txt"
+    path.write_text("op:op-secret\nview:view-secret\n")
+    return path
+
+
 def start_router(listen: str = "tcp/127.0.0.1:0") -> tuple[Process, str]:
     """``hil router`` in its own process, and the endpoint it listens on."""
     router = Process(["router", "--listen", listen], "router")

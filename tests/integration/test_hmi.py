@@ -19,6 +19,7 @@ from integration.procs import (
     read_journal,
     start_router,
     telemetry_endpoint,
+    users_file,
     wait_until,
 )
 
@@ -209,11 +210,6 @@ def test_a_stroke_demonstrated_from_the_page_is_learned_and_the_dead_man_holds(
     assert all(r["out"]["bits"]["x_retract"] for r in between if r["in"]["ok"])
     assert not next(r for r in records if r["slot"] == end)["out"]["bits"]["x_retract"]
 
-
-def users_file(tmp_path):
-    path = tmp_path / "users.txt"
-    path.write_text("op:op-secret\nview:view-secret\n")
-    return path
 
 
 def credentials(tmp_path, user):

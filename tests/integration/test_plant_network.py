@@ -19,6 +19,7 @@ from integration.procs import (
     Process,
     read_journal,
     telemetry_endpoint,
+    users_file,
     wait_until,
 )
 
@@ -27,11 +28,6 @@ SIMULATED = ["--set", 'lfd.demonstration="simulation"']
 WORKPIECE_BOUND_MM = 5.2
 """The imitation bound per axis: band 3 mm + 4 sigma of the transducers' 0.55 mm noise."""
 
-
-def users_file(tmp_path):
-    path = tmp_path / "users.txt"
-    path.write_text("op:op-secret\nview:view-secret\n")
-    return path
 
 
 def authed(endpoint, user=None, password=None):
