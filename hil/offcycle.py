@@ -20,7 +20,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Any, Generic, TypeVar
+from typing import Generic, TypeVar
 
 T = TypeVar("T")
 ERASE_LINE = "\x1b[K"
@@ -115,19 +115,19 @@ class Printer:
         self.terminal = sys.stdout.isatty() if terminal is None else terminal
         self._status = ""
         self._drawn = 0.0
-        self._worker: OffCycleWorker[tuple[bool, Any]] = OffCycleWorker(
+        self._worker: OffCycleWorker[tuple[bool, str | Callable[[], str]]] = OffCycleWorker(
             "progress", self._print, 65536, on_error=self._failed)
 
     def __call__(self, text: str) -> None:
         if not self.quiet:
             self._worker.submit((False, text), important=True)
 
-    def status(self, make: Callable[[], str] | Any) -> None:
+    def status(self, make: str | Callable[[], str]) -> None:
         """A new status line: a string, or a callable making it on the printer's thread."""
         if self.terminal and not self.quiet:
             self._worker.submit((True, make))
 
-    def _print(self, item: tuple[bool, Any]) -> None:
+    def _print(self, item: tuple[bool, str | Callable[[], str]]) -> None:
         if self.quiet:
             return
         is_status, value = item
@@ -136,7 +136,7 @@ class Printer:
             if value != "" and now - self._drawn < STATUS_MIN_S:
                 return  # a virtual run makes them faster than anyone reads
             self._drawn = now
-            self._status = value() if callable(value) else str(value)
+            self._status = value() if callable(value) else value
             sys.stdout.write(f"\r{ERASE_LINE}{self._status}")
         elif self.terminal and self._status:
             sys.stdout.write(f"\r{ERASE_LINE}{value}\n{self._status}")
@@ -144,7 +144,7 @@ class Printer:
             sys.stdout.write(f"{value}\n")
         sys.stdout.flush()
 
-    def _failed(self, item: tuple[bool, Any], exc: Exception) -> None:
+    def _failed(self, item: object, exc: Exception) -> None:
         if isinstance(exc, OSError):  # the pipe is gone: nobody is reading any more
             self.quiet = True
 

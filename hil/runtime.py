@@ -82,6 +82,7 @@ class CycleProgram(Protocol):
 STATUS_EVERY_S = 0.2
 """How often (in slot time) the progress line is given a new view."""
 
+
 class Runtime:
     def __init__(self, program: CycleProgram, device: IoDevice, clock: Clock, *,
                  journal: Journal | None = None, telemetry: Telemetry | None = None,

@@ -89,5 +89,5 @@ class PageJog:
             self._end("the phase moved on")
 
     def _end(self, why: str) -> None:
-        self.log(f"jog {self.axis}{'+' if self.direction > 0 else '-'} ended: {why}")
+        self.log(f"{Jog(self.axis, self.direction).text} ended: {why}")
         self.axis, self.direction, self.until = None, 0, -1
