@@ -4,10 +4,12 @@ Any python-can interface the profile names (socketcan on vcan0 or can0, socketca
 virtual, vendor adapters). Receive filters pass the station's two id ranges (0x180-0x1FF from
 the sensor nodes, 0x280-0x2FF from the valve terminal): in the kernel where the interface has
 filters (socketcan), in python-can otherwise. ``read`` drains what arrived without blocking and
-checks every frame's length and rolling counter and decodes it with a decoder compiled once
-from cantools' database (``can_frames.Decoder``; a frame equal to the last one of its message
-is not decoded again); ``write`` sends the valve command and the
-heartbeat.
+checks every frame: its length, its rolling counter and each signal against its DBC range, on
+the raw bits with bounds precomputed from cantools' database (``can_frames.Decoder``). Only the
+newest good frame of each message is scaled, and only when it changed (counter aside), into
+the image; ``write`` sends the valve command and the heartbeat. Measured (``hil bench can``):
+at the station's 350 frames/s the receive costs what a bare python-can client decoding each
+frame with cantools costs (0.92-1.07x), at 2000 frames/s 0.86-0.94x of it.
 
 What the driver reports as a device fault (the image comes back with ``ok`` False, so the
 program holds the valves safe; see ``hil.lfd`` for when a fault stops the process):
@@ -37,11 +39,12 @@ import socket
 import struct
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import can
-from hil_devices.can_frames import DbcError, Decoder, load_dbc
+from hil_devices.can_frames import DbcError, Decoder, Field, load_dbc
 from hil_devices.plugins import CanConfig
 
 from hil.contract import INPUT_BITS, MAGNET, OUTPUT_BITS
@@ -147,6 +150,15 @@ def describe_error_frame(msg: can.Message) -> str:
     return "CAN error frame: " + (", ".join(found) if found else f"id 0x{msg.arbitration_id:X}")
 
 
+Imager = Callable[[bytearray, int], None]
+"""Takes a message's newest frame (its data, and as a little-endian integer) into the image."""
+RxPlan = tuple[str, int, Decoder, list[tuple[int, int, int, int, int, Field]] | None,
+               tuple[int, int] | None, int]
+"""What a received id is checked against: message name, length, decoder, the decoder's raw
+range checks (None where cantools decodes), the rolling counter (shift, mask) if any, the mask
+of the bits other than the counter."""
+
+
 class CanDevice(Device):
     def __init__(self, config: CanConfig, dbc: Path, lengths: dict[str, float]) -> None:
         super().__init__()
@@ -162,7 +174,6 @@ class CanDevice(Device):
         self.error_frames = 0
         self.reopens = 0
         self.bus_off = False
-        self.values: dict[str, dict[str, float]] = {}
         self.backoff = config.backoff()
         self._tx_counter = 0
 
@@ -185,16 +196,42 @@ class CanDevice(Device):
         self.counters: dict[str, int] = {}
         self.by_name = {m.name: m for m in self.rx.values()}
         self.decoders = {m.name: Decoder(m) for m in self.rx.values()}
-        self._decoded: dict[str, bytearray] = {}
-        self._changed = True
+        self.latest: dict[str, bytearray] = {}
+        """The newest good frame of each message (checked, not yet scaled)."""
+        self._content: dict[str, int] = {}
+        """The newest good frame of each message without its counter: what the image is made
+        of. A message's values are scaled into the image only when this changes."""
+        self._image_content: dict[str, int] = {}
+        self._imaged: dict[str, int] | None = None
+        """The content the last image was made of."""
         self._last_image: InputImage | None = None
-        self._rx_plan: dict[int, tuple[str, int, tuple[int, int] | None]] = {}
+        self._bits = dict.fromkeys(INPUT_BITS, False)
+        self._words = {f"{axis}_position": INVALID_WORD for axis in TRANSDUCERS.values()}
+        self._data = {"valve_timed_out": 0}
+        self.feedback: dict[str, float] | None = None
+        """What the valve terminal last reported it drives."""
+        self._limits = tuple(self.limits.items())
+        self._shortest_limit = min(self.limits.values(), default=0.0)
+        self._imagers: dict[str, Imager] = {
+            **{m: self._transducer_imager(m, axis) for m, axis in TRANSDUCERS.items()},
+            "STATION_INPUTS": self._values_imager("STATION_INPUTS", self._inputs),
+            "VALVE_FEEDBACK": self._values_imager("VALVE_FEEDBACK", self._valve_feedback),
+            "WORKPIECE": self._values_imager("WORKPIECE", self._workpiece)}
+        """What each message gives the image, run when its content changes. The image's
+        dicts are replaced, never changed: an image made earlier keeps its values."""
+        self._rx_plan: dict[int, RxPlan] = {}
         for m in self.rx.values():
             counter = None
+            everything = (1 << 8 * m.length) - 1
+            content = everything
             for signal in m.signals:  # rolling counters: little-endian, unsigned, unscaled
                 if signal.name == "counter" and signal.byte_order == "little_endian":
                     counter = (signal.start, (1 << signal.length) - 1)
-            self._rx_plan[m.frame_id] = (m.name, m.length, counter)
+                    content = everything & ~(counter[1] << counter[0])
+            decoder = self.decoders[m.name]
+            self._rx_plan[m.frame_id] = (m.name, m.length, decoder,
+                                         decoder.checks if decoder.compiled else None,
+                                         counter, content)
 
     def _status_values(self) -> dict[str, int]:
         """The transducers' status numbers by name, from the DBC's ``VAL_`` table."""
@@ -252,10 +289,10 @@ class CanDevice(Device):
         (with no report either, nothing is sent: the terminal is in its own safe state)."""
         bits = dict(outputs.bits)
         if MAGNET not in bits:
-            driven = self.values.get("VALVE_FEEDBACK", {})
-            if MAGNET not in driven:
+            self._refresh()
+            if self.feedback is None:
                 return
-            bits[MAGNET] = bool(driven[MAGNET])
+            bits[MAGNET] = bool(self.feedback[MAGNET])
         if self.bus is None:
             raise DeviceOperationError("safe state not sent: the bus is closed")
         try:
@@ -277,9 +314,10 @@ class CanDevice(Device):
 
     def _read(self) -> InputImage:
         now = time.monotonic()
-        waiting = self._reopen(now)
-        if waiting is not None:
-            return self._image([waiting])
+        if self.bus is None:
+            waiting = self._reopen(now)
+            if waiting is not None:
+                return self._image([waiting])
         problems: list[str] = []
         assert self.bus is not None
         try:
@@ -293,18 +331,21 @@ class CanDevice(Device):
         except (can.CanError, OSError) as exc:
             self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
             return self._image([str(self.fault)])
-        for name, limit in self.limits.items():
-            age = now - self.seen[name]
-            if age > limit:
-                problems.append(f"{NODE_NAMES[name]} silent for {age * 1000:.0f} ms "
-                                f"(limit {limit * 1000:g} ms)")
-        if self.values.get("VALVE_FEEDBACK", {}).get("timed_out"):
+        seen = self.seen
+        if seen and now - min(seen.values()) > self._shortest_limit:  # one C call if none is
+            for name, limit in self._limits:
+                age = now - seen[name]
+                if age > limit:
+                    problems.append(f"{NODE_NAMES[name]} silent for {age * 1000:.0f} ms "
+                                    f"(limit {limit * 1000:g} ms)")
+        self._refresh()
+        if self._data["valve_timed_out"]:
             problems.append("valve terminal timed out: its outputs are in the safe state")
         if self.bus_off:
             problems.append("CAN bus-off")
-        self.fault = problems[0] if problems else None
-        if not problems:
+        if not problems and self.fault is not None:
             self.backoff.succeeded()
+        self.fault = problems[0] if problems else None
         return self._image(problems)
 
     def _take(self, msg: can.Message, now: float) -> str | None:
@@ -322,72 +363,107 @@ class CanDevice(Device):
             self.malformed += 1
             return (f"frame 0x{msg.arbitration_id:03X}: unknown id ({len(data)} bytes "
                     f"{bytes(data).hex(' ')}) in the station's range")
-        name, length, counter = rx
+        name, length, decoder, checks, counter, content = rx
         if len(data) != length:
             self.malformed += 1
             return (f"frame 0x{msg.arbitration_id:03X} {name}: {len(data)} bytes, "
                     f"expected {length}")
+        frame = int.from_bytes(data, "little")
         if counter is not None:
             start, mask = counter
-            value = int.from_bytes(data, "little") >> start & mask
+            value = frame >> start & mask
             last = self.counters.get(name)
             if last is not None:
                 self.lost_frames += (value - last - 1) & mask
             self.counters[name] = value
-        problem = self._decode(name, data)
-        if problem is not None:
-            return problem
+        if checks is None:
+            problem = decoder.check(data, frame)
+            if problem is not None:
+                self.malformed += 1
+                return problem
+        else:  # the decoder's raw range checks, inline
+            for shift, mask, sign, first, last, _ in checks:
+                v = ((frame >> shift & mask) ^ sign) - sign
+                if v < first or v > last:
+                    self.malformed += 1
+                    return decoder.check(data, frame)
+        self.latest[name] = data
+        self._content[name] = frame & content
         self.seen[name] = now
         self.frames += 1
         return None
 
-    def _decode(self, name: str, data: bytearray) -> str | None:
-        """Decode a frame and check every signal against its range (a frame equal to the last
-        one decoded of its message is already known good)."""
-        if data == self._decoded.get(name):
-            return None
-        values, problem = self.decoders[name].decode(data)
-        if problem is not None:
-            self.malformed += 1
-            self._decoded.pop(name, None)
-            return problem
-        self.values[name] = values
-        self._decoded[name] = data
-        self._changed = True
-        return None
+    def _refresh(self) -> None:
+        """Scale into the image's values the messages whose content changed."""
+        content, imaged = self._content, self._image_content
+        if content == imaged:
+            return
+        for name, c in content.items():
+            if imaged.get(name) != c:
+                self._imagers[name](self.latest[name], c)
+        self._image_content = dict(content)
+
+    def _transducer_imager(self, message: str, axis: str) -> Imager:
+        """A transducer's position word from its two signals, scaled inline (not the whole
+        frame, and in one call: this runs each cycle the carriage moves)."""
+        decoder = self.decoders[message]
+        key, length = f"{axis}_position", self.lengths[axis]
+        wire_break, sensor_fault = self.status["wire break"], self.status["sensor fault"]
+        position, status = decoder.layout_of("position"), decoder.layout_of("status")
+
+        def word(s: float, mm: float) -> int:
+            if s == wire_break:
+                return S7_OVERFLOW
+            if s == sensor_fault:
+                return INVALID_WORD
+            raw = round(mm / length * S7_NOMINAL)
+            return to_word(raw if raw <= S7_OVERSHOOT_MAX else S7_OVERFLOW)
+
+        if position is None or status is None:
+            def by_cantools(data: bytearray, frame: int) -> None:
+                v = decoder.values(data)
+                self._words = {**self._words, key: word(v["status"], v["position"])}
+            return by_cantools
+        p_shift, p_mask, p_sign, p_scale, p_offset = position
+        s_shift, s_mask, s_sign, s_scale, s_offset = status
+
+        def inline(data: bytearray, frame: int) -> None:
+            s = (((frame >> s_shift & s_mask) ^ s_sign) - s_sign) * s_scale + s_offset
+            mm = (((frame >> p_shift & p_mask) ^ p_sign) - p_sign) * p_scale + p_offset
+            self._words = {**self._words, key: word(s, mm)}
+        return inline
+
+    def _values_imager(self, message: str,
+                       take: Callable[[dict[str, float]], None]) -> Imager:
+        values = self.decoders[message].values
+        return lambda data, frame: take(values(data))
+
+    def _inputs(self, v: dict[str, float]) -> None:
+        self._bits = {bit: bool(v.get(bit, 0)) for bit in INPUT_BITS}
+
+    def _valve_feedback(self, v: dict[str, float]) -> None:
+        self.feedback = v
+        self._data = {**self._data, "valve_timed_out": int(v["timed_out"])}
+
+    def _workpiece(self, v: dict[str, float]) -> None:
+        """The test bench's measurement, where there is one."""
+        self._data = dict(self._data,workpiece_x=to_word(round(v["workpiece_x"] * 10)),
+                          workpiece_y=to_word(round(v["workpiece_y"] * 10)),
+                          workpiece_held=int(v["workpiece_held"]))
 
     def _image(self, problems: list[str]) -> InputImage:
-        """The process image from the newest values; unchanged values give the same image."""
+        """The process image from the newest values; the same values give the same image."""
         last = self._last_image
-        if not problems and not self._changed and last is not None and last.ok:
+        if (not problems and last is not None and last.ok
+                and self._image_content is self._imaged):
             return last
-        self._changed = False
-        v = self.values
-        words = {}
-        for name, axis in TRANSDUCERS.items():
-            t = v.get(name)
-            if t is None:
-                words[f"{axis}_position"] = INVALID_WORD
-            elif t["status"] == self.status["wire break"]:
-                words[f"{axis}_position"] = S7_OVERFLOW
-            elif t["status"] == self.status["sensor fault"]:
-                words[f"{axis}_position"] = INVALID_WORD
-            else:
-                raw = round(t["position"] / self.lengths[axis] * S7_NOMINAL)
-                words[f"{axis}_position"] = to_word(raw if raw <= S7_OVERSHOOT_MAX
-                                                    else S7_OVERFLOW)
-        inputs = v.get("STATION_INPUTS", {})
-        bits = {name: bool(inputs.get(name, 0)) for name in INPUT_BITS}
-        fb = v.get("VALVE_FEEDBACK", {})
-        data = {"valve_timed_out": int(fb.get("timed_out", 0))}
-        w = v.get("WORKPIECE")
-        if w is not None:  # the test bench's measurement, where there is one
-            data.update(workpiece_x=to_word(round(w["workpiece_x"] * 10)),
-                        workpiece_y=to_word(round(w["workpiece_y"] * 10)),
-                        workpiece_held=int(w["workpiece_held"]))
-        fault = "; ".join(problems[:3]) + (f" (+{len(problems) - 3} more)"
-                                           if len(problems) > 3 else "")
-        self._last_image = InputImage(bits, words, data, ok=not problems, fault=fault or None)
+        self._imaged = self._image_content
+        fault = None
+        if problems:
+            fault = "; ".join(problems[:3]) + (f" (+{len(problems) - 3} more)"
+                                               if len(problems) > 3 else "")
+        self._last_image = InputImage(self._bits, self._words, self._data, ok=not problems,
+                                      fault=fault)
         return self._last_image
 
     # --- send -----------------------------------------------------------------------------
@@ -408,7 +484,7 @@ class CanDevice(Device):
         self._tx_counter = (self._tx_counter + 1) % 16
         command = {name: int(bool(bits.get(name, False))) for name in OUTPUT_BITS}
         if MAGNET not in bits:
-            command[MAGNET] = int(self.values.get("VALVE_FEEDBACK", {}).get(MAGNET, 0))
+            command[MAGNET] = int(bool(self.feedback and self.feedback[MAGNET]))
         command["counter"] = self._tx_counter
         self.bus.send(can.Message(arbitration_id=self.command.frame_id, is_extended_id=False,
                                   data=self.command.encode(command)), timeout=0.002)

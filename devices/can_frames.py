@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import cast
@@ -32,7 +34,7 @@ def decode(message: Message, data: bytes) -> dict[str, float]:
     return cast(dict[str, float], message.decode(data, decode_choices=False))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Field:
     """One signal, precomputed: where its bits are, how to scale them, its range."""
 
@@ -46,16 +48,49 @@ class Field:
     low: float
     high: float
 
+    def raw(self, frame: int) -> int:
+        """This signal's raw value in a frame read as one little-endian integer."""
+        return ((frame >> self.shift & self.mask) ^ self.sign_bit) - self.sign_bit
+
+    def physical(self, raw: int) -> float:
+        return raw * self.scale + self.offset
+
+    def raw_range(self) -> tuple[int, int] | None:
+        """The raw values whose physical value is in [low, high], as (first, last), with
+        first > last when there are none; None when every raw value is (nothing to check).
+        Found by bisection on ``physical`` itself, which is monotonic in the raw value, so a
+        check of the raw value agrees with a check of the physical one on every frame,
+        rounding included."""
+        lowest, highest = -self.sign_bit, self.mask - self.sign_bit
+        values = range(lowest, highest + 1)
+
+        def first(predicate: Callable[[int], bool]) -> int:
+            """The first raw value where ``predicate`` holds (it holds from there on)."""
+            return lowest + bisect.bisect_left(values, True, key=predicate)
+
+        if self.scale > 0:
+            bounds = (first(lambda v: self.physical(v) >= self.low),
+                      first(lambda v: self.physical(v) > self.high) - 1)
+        elif self.scale < 0:
+            bounds = (first(lambda v: self.physical(v) <= self.high),
+                      first(lambda v: self.physical(v) < self.low) - 1)
+        else:
+            bounds = (lowest, highest) if self.low <= self.offset <= self.high else (1, 0)
+        return None if bounds == (lowest, highest) else bounds
+
 
 class Decoder:
     """One message's signals from its frame, compiled once from cantools' ``Message`` (the DBC
     stays the one source of the layouts): the frame as one little-endian integer, each signal
     shifted, masked, sign-extended, scaled and range-checked. The same values as
     ``Message.decode(data, decode_choices=False)`` (tests/test_can_frames.py compares them on
-    random frames of every message); messages with a big-endian, float or multiplexed signal
-    are decoded by cantools itself. ``decode`` returns the values, or a problem naming the
-    first signal out of its range. Measured: X_TRANSDUCER 0.9 us against 3.1 us for cantools
-    (see ``hil bench can``)."""
+    random frames of every message, and the range verdicts at each range's edges); messages
+    with a big-endian, float or multiplexed signal are decoded by cantools itself.
+
+    The range check works on raw values (``check``: only the signals whose DBC range is
+    narrower than their bits, bounds precomputed), so a receiver checks every frame and scales
+    only the newest of each message (``values``). Measured (``hil bench can``, 20 frames a
+    cycle): checking a frame 0.4 us against 2.2 us for cantools' ``decode_message``."""
 
     def __init__(self, message: Message) -> None:
         self.message = message
@@ -68,25 +103,56 @@ class Decoder:
                              -math.inf if s.minimum is None else s.minimum,
                              math.inf if s.maximum is None else s.maximum)
                        for s in message.signals]
+        self.layout = [(f.name, f.shift, f.mask, f.sign_bit, f.scale, f.offset)
+                       for f in self.fields]
+        """Each signal as plain numbers (the hot loops read tuples, not attributes)."""
+        self.checks: list[tuple[int, int, int, int, int, Field]] = []
+        """(shift, mask, sign bit, first, last) of each signal whose range is narrower than its
+        bits, and the signal."""
+        if self.compiled:
+            for f in self.fields:
+                bounds = f.raw_range()
+                if bounds is not None:
+                    self.checks.append((f.shift, f.mask, f.sign_bit, *bounds, f))
+
+    def check(self, data: bytes | bytearray, frame: int | None = None) -> str | None:
+        """None when every signal of the frame is in its range; else the first one that is
+        not, named. ``frame``: the data read as a little-endian integer, if the caller has
+        it already."""
+        if not self.compiled:
+            return self.decode(data)[1]
+        if frame is None:
+            frame = int.from_bytes(data, "little")
+        for shift, mask, sign, first, last, f in self.checks:
+            v = ((frame >> shift & mask) ^ sign) - sign  # sign-extended
+            if v < first or v > last:
+                return self._outside(f, f.physical(v))
+        return None
+
+    def layout_of(self, name: str) -> tuple[int, int, int, float, float] | None:
+        """(shift, mask, sign bit, scale, offset) of one signal, for a receiver that scales a
+        few signals of a message inline; None where cantools decodes the message."""
+        if not self.compiled:
+            return None
+        return next(f[1:] for f in self.layout if f[0] == name)
+
+    def values(self, data: bytes | bytearray) -> dict[str, float]:
+        """Every signal's physical value (of a frame ``check`` passed)."""
+        if not self.compiled:
+            return decode(self.message, bytes(data))
+        frame = int.from_bytes(data, "little")
+        return {name: (((frame >> shift & mask) ^ sign) - sign) * scale + offset
+                for name, shift, mask, sign, scale, offset in self.layout}
 
     def decode(self, data: bytes | bytearray) -> tuple[dict[str, float], str | None]:
-        if not self.compiled:
-            values = decode(self.message, bytes(data))
-            for f in self.fields:
-                v = values[f.name]
-                if v < f.low or v > f.high:
-                    return values, self._outside(f, v)
-            return values, None
-        raw = int.from_bytes(data, "little")
-        values = {}
+        """The values and the range verdict in one (the first signal out of its range named)."""
+        if self.compiled:
+            return self.values(data), self.check(data)
+        values = decode(self.message, bytes(data))
         for f in self.fields:
-            v = raw >> f.shift & f.mask
-            if v & f.sign_bit:
-                v -= f.sign_bit << 1
-            physical = v * f.scale + f.offset
-            if physical < f.low or physical > f.high:
-                return values, self._outside(f, physical)
-            values[f.name] = physical
+            v = values[f.name]
+            if v < f.low or v > f.high:
+                return values, self._outside(f, v)
         return values, None
 
     def _outside(self, f: Field, v: float) -> str:

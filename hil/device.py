@@ -94,7 +94,8 @@ class Device(abc.ABC):
         self.state = State.FINALIZED
 
     def read(self) -> InputImage:
-        self._require(State.ACTIVE, "read")
+        if self.state is not State.ACTIVE:  # checked inline: this runs every cycle
+            self._require(State.ACTIVE, "read")
         return self._read()
 
     def write(self, outputs: OutputImage) -> None:

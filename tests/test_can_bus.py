@@ -258,3 +258,53 @@ def test_opening_the_bus_never_blocks_a_cycle(server):
         can_bus.OPEN_WAIT_S = waited
         device.shutdown()
         listener.close()
+
+
+def test_an_image_keeps_its_values_when_newer_frames_come(setup):
+    _p, device, node, db = setup
+    healthy(node, db, x=350.0)
+    first = device.read()
+    healthy(node, db, x=400.0, timed_out=1)
+    second = device.read()
+    assert first.words["x_position"] == round(350.0 / 700 * S7_NOMINAL)
+    assert first.data["valve_timed_out"] == 0 and first.ok
+    assert second.words["x_position"] == round(400.0 / 700 * S7_NOMINAL)
+    assert second.data["valve_timed_out"] == 1 and not second.ok
+
+
+def test_a_big_endian_transducer_is_decoded_by_cantools(tmp_path):
+    """A DBC whose X transducer is laid out big-endian (Motorola): not compiled, decoded and
+    range-checked by cantools, the same image words."""
+    text = (profile.PROFILE_DIR / "gantry.dbc").read_text()
+    text = (text.replace(" SG_ position : 0|24@1- (0.01,0) [-50|800]",
+                         " SG_ position : 7|24@0- (0.01,0) [-50|800]")
+                .replace(" SG_ status : 24|8@1+ (1,0) [0|3] \"\" BRIDGE\n SG_ counter : 32|4",
+                         " SG_ status : 31|8@0+ (1,0) [0|3] \"\" BRIDGE\n SG_ counter : 32|4", 1))
+    dbc = tmp_path / "motorola.dbc"
+    dbc.write_text(text)
+    channel = f"test{next(_channels)}"
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
+                     ['can.interface="virtual"', f'can.channel="{channel}"'])
+    node = can.Bus(interface="virtual", channel=channel)
+    device = CanDevice(can_config(p), dbc, p.axes)
+    device.configure()
+    device.activate()
+    db = cantools.database.load_file(str(dbc))
+    try:
+        assert not device.decoders["X_TRANSDUCER"].compiled
+        assert device.decoders["Y_TRANSDUCER"].compiled
+        assert db.get_message_by_name("X_TRANSDUCER").encode(
+            {"position": 350.0, "status": 0, "counter": 0})[:3] == (35000).to_bytes(3, "big")
+        healthy(node, db, x=350.0)
+        image = device.read()
+        assert image.ok, image.fault
+        assert image.words["x_position"] == round(350.0 / 700 * S7_NOMINAL)
+        send(node, db, "X_TRANSDUCER", position=0, status=2)
+        assert device.read().words["x_position"] == 32767
+        node.send(can.Message(arbitration_id=0x181, is_extended_id=False,
+                              data=(100000).to_bytes(3, "big") + bytes(5)))
+        assert "frame 0x181 X_TRANSDUCER: position 1000 outside [-50, 800]" in str(
+            device.read().fault)
+    finally:
+        device.shutdown()
+        node.shutdown()
