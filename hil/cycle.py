@@ -28,6 +28,8 @@ from typing import Any, Protocol
 import numpy as np
 import numpy.typing as npt
 
+from hil.gc_pauses import GcPauses
+
 PR_SET_TIMERSLACK = 29
 
 
@@ -173,6 +175,7 @@ class CycleStats:
         self.io = Samples()
         self.work = Samples()
         self.stages = StageTimes()
+        self.gc = GcPauses()
         self.cycles = 0
 
     def report(self, schedule: Schedule, last: int | None = None) -> dict[str, Any]:
@@ -183,6 +186,7 @@ class CycleStats:
             "stages": self.stages.report(last),
             "overruns_by_cause": dict(self.stages.overruns_by_cause),
             "skipped_by_cause": dict(self.stages.skipped_by_cause),
+            **self.gc.report(),
             "cycles": self.cycles,
             "slots": schedule.slot,
             "skipped_slots": schedule.skipped,
@@ -216,8 +220,9 @@ class StageTimes:
     ``time.perf_counter`` and ``time.thread_time`` (about 0.1 us and 0.3 us here, under 5 us a
     cycle for the six stages). An overrun is owed to the host when the cycle woke late by more
     than its work took, or when its longest stage is one of the bridge's own and its thread ran
-    for less than ``OFF_CPU`` of it (the host took the CPU); to the device when that stage
-    waits for it (``read``, ``write``); else to that stage: the bridge's own work."""
+    for less than ``OFF_CPU`` of it (the host took the CPU); to the garbage collector (``gc``)
+    when its pauses took more than ``OFF_CPU`` of the work; to the device when the longest
+    stage waits for it (``read``, ``write``); else to that stage: the bridge's own work."""
 
     def __init__(self) -> None:
         self.wall = {name: Samples() for name in STAGES}
@@ -246,13 +251,16 @@ class StageTimes:
             self.cpu[name].add(used)
             self._cycle[name] = (wall, used)
 
-    def overrun(self, lateness: float, skipped: int = 0) -> str:
+    def overrun(self, lateness: float, skipped: int = 0, collecting: float = 0.0) -> str:
         """Count the cause of this cycle's overrun (see the class doc) and the slots it made
-        the schedule skip; return the cause."""
+        the schedule skip; return the cause. ``collecting``: the garbage collector's pauses
+        during the cycle."""
         cycle, self._cycle = self._cycle, {}
         work = sum(wall for wall, _ in cycle.values())
         if not cycle or lateness > work:
             cause = "host"
+        elif collecting > OFF_CPU * work:
+            cause = "gc"
         else:
             stage = max(cycle, key=lambda name: cycle[name][0])
             wall, used = cycle[stage]

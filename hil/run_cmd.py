@@ -367,6 +367,9 @@ def print_summary(summary: dict[str, Any], say: Callable[[str], None]) -> None:
         say("overruns by cause (slots skipped): " + ", ".join(
             f"{cause} {n} ({skipped.get(cause, 0)})"
             for cause, n in sorted(s["overruns_by_cause"].items())))
+    if "gc_collections" in s:
+        say(f"garbage collector (the set-up's heap frozen): {s['gc_collections']} collections, "
+            f"the longest {s['gc_pause_max_us']:.0f} us")
     if "telemetry" in summary:
         t = summary["telemetry"]
         say(f"telemetry: {t['published']} samples published, {t['dropped']} dropped, "

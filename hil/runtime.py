@@ -148,12 +148,13 @@ class Runtime:
         if getattr(clock, "real", False):
             watch = StallWatch(self, stall_after_s or self.program.profile.cycle.max_cycle_s)
         try:
-            while (not self.program.done and self.crashed is None
-                   and self.schedule.slot < limit_slots):
-                if self.stop_reason is not None and not self._stop_sent:
-                    self.pending.append(Stop())
-                    self._stop_sent = True
-                self._cycle()
+            with self.stats.gc:  # the set-up's heap frozen out of the collector's way
+                while (not self.program.done and self.crashed is None
+                       and self.schedule.slot < limit_slots):
+                    if self.stop_reason is not None and not self._stop_sent:
+                        self.pending.append(Stop())
+                        self._stop_sent = True
+                    self._cycle()
         finally:
             if watch is not None:
                 watch.close()
@@ -175,6 +176,7 @@ class Runtime:
         deadline = schedule.deadline()
         woke = clock.wait_until(deadline)
         start = clock.now()
+        collected = stats.gc.total_s
         self.cycle_started = time.monotonic()
         stats.lateness.add(woke - deadline)
         stats.wake_return.add(start - woke)
@@ -226,7 +228,7 @@ class Runtime:
         overruns = schedule.overruns
         skipped = schedule.finish(end)
         if schedule.overruns > overruns:
-            stats.stages.overrun(start - deadline, skipped)
+            stats.stages.overrun(start - deadline, skipped, stats.gc.total_s - collected)
         else:
             stats.stages.next_cycle()
         reason = self.watchdog.check(schedule, end - start)

@@ -118,7 +118,7 @@ def test_bench_cells_json():
 
 
 def test_bench_cycle_json_has_the_documented_keys():
-    r = hil("bench", "cycle", "--json", "--quick", timeout=300)
+    r = hil("bench", "cycle", "--json", "--quick", "--period-ms", "2", timeout=300)
     assert r.returncode == 0, r.stderr
     figures = json.loads(r.stdout)
     for key in ("lateness_p50_us", "lateness_p99_us", "naive_lateness_p50_us",
@@ -126,7 +126,10 @@ def test_bench_cycle_json_has_the_documented_keys():
         assert isinstance(figures[key], float), key
     assert 0 <= figures["driver_faults"] <= 5  # counted; a host stall may cost one
     assert figures["pymodbus_ratio_vs_raw"] > 0
-    assert set(figures["periods"]) == {"2ms", "10ms"}
+    assert set(figures["periods"]) == {"2ms"} and figures["period_ms"] == 2.0
+    two = figures["periods"]["2ms"]["bridge"]
+    assert figures["stages"] == two["stages"] and set(two["stages"]) >= {"read", "step", "write"}
+    assert sum(figures["overruns_by_cause"].values()) == two["overruns"]
     assert figures["foxglove_messages"] > 0  # the bench's viewer really received the stream
     assert figures["foxglove_ratio"] > 0
 

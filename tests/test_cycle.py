@@ -136,16 +136,19 @@ class FakeTimes:
         self.cpu += cpu
 
 
-@pytest.mark.parametrize(("stage", "wall", "cpu", "lateness", "cause"), [
-    ("step", 0.012, 0.011, 0.0, "step"),        # the bridge's own work, on the CPU
-    ("step", 0.012, 0.001, 0.0, "host"),        # the step's thread did not run: the host
-    ("journal", 0.012, 0.0005, 0.0, "host"),
-    ("read", 0.012, 0.0001, 0.0, "read"),       # waiting for the device
-    ("write", 0.012, 0.0001, 0.0, "write"),
-    ("step", 0.002, 0.002, 0.011, "host"),      # woke 11 ms late: the wait, not the work
+@pytest.mark.parametrize(("stage", "wall", "cpu", "lateness", "collecting", "cause"), [
+    ("step", 0.012, 0.011, 0.0, 0.0, "step"),    # the bridge's own work, on the CPU
+    ("journal", 0.012, 0.011, 0.0, 0.008, "gc"),  # the collector's pause, in any stage
+    ("journal", 0.012, 0.011, 0.0, 0.002, "journal"),  # a short pause does not explain it
+    ("read", 0.012, 0.0001, 0.0, 0.009, "gc"),
+    ("step", 0.012, 0.001, 0.0, 0.0, "host"),        # the step's thread did not run: the host
+    ("journal", 0.012, 0.0005, 0.0, 0.0, "host"),
+    ("read", 0.012, 0.0001, 0.0, 0.0, "read"),       # waiting for the device
+    ("write", 0.012, 0.0001, 0.0, 0.0, "write"),
+    ("step", 0.002, 0.002, 0.011, 0.0, "host"),      # woke 11 ms late: the wait, not the work
 ])
 def test_an_overrun_is_owed_to_its_stage_or_to_the_host(monkeypatch, stage, wall, cpu,
-                                                        lateness, cause):
+                                                        lateness, collecting, cause):
     import hil.cycle as cycle_mod
 
     fake = FakeTimes()
@@ -155,9 +158,29 @@ def test_an_overrun_is_owed_to_its_stage_or_to_the_host(monkeypatch, stage, wall
         times.enter(name)
         fake.spend(wall, cpu) if name == stage else fake.spend(0.0001, 0.0001)
     times.end_cycle()
-    assert times.overrun(lateness, skipped=3) == cause
+    assert times.overrun(lateness, skipped=3, collecting=collecting) == cause
     assert times.overruns_by_cause == {cause: 1}
     assert times.skipped_by_cause == {cause: 3}
     report = times.report()
     assert report[stage]["wall_max_us"] == pytest.approx(wall * 1e6)
     assert report[stage]["cpu_max_us"] == pytest.approx(cpu * 1e6)
+
+
+def test_the_heap_is_frozen_inside_and_every_collection_is_timed():
+    import gc
+
+    from hil.gc_pauses import GcPauses
+
+    before = len(gc.callbacks)
+    with GcPauses() as pauses:
+        assert gc.get_freeze_count() > 1000  # what the test session had made is frozen
+        garbage = [[i] for i in range(1000)]
+        garbage.append(garbage)  # a cycle only the collector frees
+        del garbage
+        assert gc.collect() > 0
+        assert pauses.collections >= 1 and 0 < pauses.max_s <= pauses.total_s
+    assert gc.get_freeze_count() == 0 and len(gc.callbacks) == before
+    counted = pauses.collections
+    gc.collect()
+    assert pauses.collections == counted  # no longer listening
+    assert pauses.report()["gc_collections"] == counted

@@ -14,6 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("which", choices=sorted(BENCHES), help="what to measure")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--quick", action="store_true", help="fewer repetitions (for smoke tests)")
+    parser.add_argument("--period-ms", type=float, action="append", default=None,
+                        metavar="MS", help="cycle: a period to measure (repeatable; 2 and 10)")
     parser.add_argument("--stations", type=int, default=8,
                         help="fleet: how many stations at once (8)")
 

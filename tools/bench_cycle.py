@@ -1,6 +1,6 @@
 """``hil bench cycle``: the cycle runtime against naive loops, measured in one run.
 
-For periods of 2 ms and 10 ms:
+For periods of 2 ms and 10 ms (or those ``--period-ms`` names):
 - wake-up lateness (p50/p99/max) and skipped slots of the runtime's schedule (absolute
   deadlines, sleep then spin), next to a naive ``time.sleep(period)`` loop doing the same work;
   lateness of the naive loop is how late it wakes against the slot it should keep;
@@ -12,11 +12,12 @@ For periods of 2 ms and 10 ms:
   in alternating blocks (the driver keeps its own client while pymodbus's costs more than 1.3x
   the raw one);
 - the cost of the telemetry publish inside the cycle, as the runtime does it (a state sample
-  handed to the publisher), at the 10 ms period.
+  handed to the publisher), at the headline period.
 
 Targets: mean period error below 0.01 %, I/O within 1.3x of the raw client, publish p50 below
-10 us. ``--json`` prints one object with the 10 ms figures under the documented keys and all
-figures under ``periods``.
+10 us. ``--period-ms MS`` (repeatable) measures those periods instead. ``--json`` prints one
+object with the figures of the headline period (``period_ms``: 10 ms, or the one asked for)
+under the documented keys and all figures under ``periods``.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from hil import profile as profile_mod
 from hil.children import LISTENING, Child
 from hil.contract import OUTPUT_BITS
 from hil.cycle import RealClock, Schedule
+from hil.errors import UserError
 from hil.image import OutputImage
 from hil.net import figure9_network
 
@@ -366,21 +368,25 @@ def publish_cost(period: float, cycles: int) -> dict[str, float]:
             "publish_dropped": telemetry.dropped}
 
 
-def measure(quick: bool) -> dict[str, Any]:
+def measure(quick: bool, periods_ms: tuple[float, ...] = PERIODS_MS) -> dict[str, Any]:
+    """Every figure; the top-level ones at the headline period (the one asked for, or 10 ms,
+    or the longest asked)."""
     seconds = 1.0 if quick else 8.0
+    headline = 10.0 if 10.0 in periods_ms else max(periods_ms)
     periods: dict[str, Any] = {}
-    for ms in PERIODS_MS:
+    for ms in periods_ms:
         period = ms / 1000
         cycles = int(seconds / period)
         periods[f"{ms:g}ms"] = {"runtime": runtime_loop(period, cycles),
                                 "bare": bare_loop(period, cycles),
                                 "naive": naive_loop(period, cycles),
                                 "bridge": full_runtime(ms, seconds / 2 if quick else seconds)}
-    with_foxglove = full_runtime(10.0, seconds / 2 if quick else seconds, foxglove=True)
+    with_foxglove = full_runtime(headline, seconds / 2 if quick else seconds, foxglove=True)
     io = io_comparison(400 if quick else 4000)
-    pub = publish_cost(0.010, int(seconds / 0.010))
-    ten = periods["10ms"]
+    pub = publish_cost(headline / 1000, int(seconds / (headline / 1000)))
+    ten = periods[f"{headline:g}ms"]
     return {
+        "period_ms": headline,
         "lateness_p50_us": ten["runtime"]["lateness_p50_us"],
         "lateness_p99_us": ten["runtime"]["lateness_p99_us"],
         "lateness_max_us": ten["runtime"]["lateness_max_us"],
@@ -410,7 +416,12 @@ def wakeup(report: dict[str, Any]) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
-    r = measure(args.quick)
+    asked = tuple(args.period_ms or PERIODS_MS)
+    bad = [ms for ms in asked if not 0.5 <= ms <= 1000]
+    if bad:
+        raise UserError(f"--period-ms {bad[0]:g}: a period from 0.5 to 1000 ms")
+    r = measure(args.quick, tuple(dict.fromkeys(asked)))
+    at = f"{r['period_ms']:g} ms"
     if args.json:
         print(json.dumps(r, sort_keys=True))
         return 0
@@ -449,7 +460,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"telemetry publish in the cycle: p50 {r['publish_p50_us']:.1f} us, p99 "
           f"{r['publish_p99_us']:.1f} us (target p50 < 10 us)")
     ratio = r["lateness_p50_us"] / max(r["bare_lateness_p50_us"], 1e-3)
-    print(f"wake-up at 10 ms: runtime p50 {r['lateness_p50_us']:.1f} us against the bare loop's "
+    print(f"wake-up at {at}: runtime p50 {r['lateness_p50_us']:.1f} us against the bare loop's "
           f"{r['bare_lateness_p50_us']:.1f} us: {ratio:.1f}x (target <= 2x); the whole bridge "
           f"{r['bridge_lateness_p50_us']:.1f} us; the return from the wait p50 "
           f"{r['wake_return_p50_us']:.1f} us more")
@@ -459,7 +470,10 @@ def run(args: argparse.Namespace) -> int:
           f"us without it; with the return from the wait {r['foxglove_wakeup_p50_us']:.1f} us "
           f"against {r['bridge_wakeup_p50_us']:.1f} us: {r['foxglove_ratio']:.2f}x "
           f"(target <= 1.2x)")
-    print(f"targets at 10 ms: period error {abs(r['period_error_pct']):.5f} % "
+    io_share = r["pipelined_io_p99_us"] / (r["period_ms"] * 1000) * 100
+    print(f"the pipelined S7 I/O at {at}: p99 {r['pipelined_io_p99_us']:.0f} us, "
+          f"{io_share:.0f} % of the period")
+    print(f"targets at {at}: period error {abs(r['period_error_pct']):.5f} % "
           f"({'met' if abs(r['period_error_pct']) < 0.01 else 'MISSED'}), I/O ratio "
           f"{'met' if r['io_ratio_vs_raw'] <= 1.3 else 'MISSED'}, publish "
           f"{'met' if r['publish_p50_us'] < 10 else 'MISSED'}")

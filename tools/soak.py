@@ -24,7 +24,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hil.cycle import IO_STAGES, STAGES
 from hil.errors import UserError
+
+OWN_STAGES = tuple(stage for stage in STAGES if stage not in IO_STAGES)
 
 ROUND_LIMIT_S = 300.0
 RSS_ALLOWANCE_KB = 30 * 1024
@@ -84,11 +87,39 @@ def one_round(number: int, args: argparse.Namespace) -> dict[str, Any]:
     text = captured.getvalue()
     (args.out / f"round-{number}" / "output.txt").write_text(text)
     device_faults = re.findall(r"\] device fault: ([^;\n]*)", text)
+    summary = args.out / f"round-{number}" / "summary.json"
+    stats = json.loads(summary.read_text()).get("stats", {}) if summary.exists() else {}
     return {"round": number, "status": status, "seconds": time.monotonic() - t0,
+            "cycles": stats.get("cycles", 0),
+            "overruns_by_cause": stats.get("overruns_by_cause", {}),
+            "skipped_by_cause": stats.get("skipped_by_cause", {}),
             "faults": len(re.findall(r"phase FAULT", text)),
             "device_faults": len(device_faults),
             "device_fault_reasons": sorted(set(device_faults)),
             "overruns": int(m.group(1)) if (m := re.search(r"overruns (\d+)", text)) else None}
+
+
+def attribution(rounds: list[dict[str, Any]]) -> dict[str, Any]:
+    """The overruns of every round by cause, summed; ``own_work_overruns``: those owed to the
+    bridge's own stages (neither the host nor a wait for the device)."""
+    overruns: dict[str, int] = {}
+    skipped: dict[str, int] = {}
+    for r in rounds:
+        for cause, n in r["overruns_by_cause"].items():
+            overruns[cause] = overruns.get(cause, 0) + n
+        for cause, n in r["skipped_by_cause"].items():
+            skipped[cause] = skipped.get(cause, 0) + n
+    own = sum(n for cause, n in overruns.items() if cause != "host" and cause not in IO_STAGES)
+    return {"cycles": sum(r["cycles"] for r in rounds), "overruns_by_cause": overruns,
+            "skipped_by_cause": skipped, "own_work_overruns": own}
+
+
+def attribution_line(report: dict[str, Any]) -> str:
+    causes = ", ".join(f"{cause} {n} ({report['skipped_by_cause'].get(cause, 0)} skipped)"
+                       for cause, n in sorted(report["overruns_by_cause"].items())) or "none"
+    return (f"  {report['cycles']} cycles; overruns by cause (slots skipped): {causes}; owed "
+            f"to the bridge's own work ({', '.join(OWN_STAGES)}): "
+            f"{report['own_work_overruns']}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -118,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
         "rss_growth_kb": final["rss_kb"] - rounds[0]["rss_kb"] if rounds else 0,
         "rounds_detail": rounds,
     }
+    report.update(attribution(rounds))
     leaks = [k for k in ("open_fds", "python_threads", "kernel_threads", "child_processes")
              if rounds and final[k] > rounds[0][k]]
     report["grew"] = leaks
@@ -125,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(report, sort_keys=True))
     print(f"soak: {len(rounds)} rounds in {args.minutes:g} min, {len(failed)} failed, false "
           f"faults {report['false_faults']}, device faults {report['device_faults']}")
+    print(attribution_line(report))
     for key in ("open_fds", "python_threads", "kernel_threads", "child_processes", "rss_kb"):
         print(f"  {key:16s} start {start[key]:>8}  after round 1 "
               f"{rounds[0][key] if rounds else '-':>8}  end {final[key]:>8}")
