@@ -3,16 +3,17 @@ to JSON on the publisher's thread (``hil.offcycle``), so the cycle builds no mes
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from hil.image import InputImage, Position
 from hil.lfd.imitation import workpiece_held, workpiece_mm
 from hil.net import Cascade, contradictions
 
 
-@dataclass(frozen=True)
-class ProgramView:
+class ProgramView(NamedTuple):
+    """A named tuple, not a frozen dataclass: the cycle makes one for every state sample, and
+    ``Program.view`` took 2.7 us with its 17 fields set one by one, 1.0 us as a tuple."""
+
     slot: int
     phase: str
     fault: str | None
