@@ -8,8 +8,9 @@ checks every frame: its length, its rolling counter and each signal against its 
 the raw bits with bounds precomputed from cantools' database (``can_frames.Decoder``). Only the
 newest good frame of each message is scaled, and only when it changed (counter aside), into
 the image; ``write`` sends the valve command and the heartbeat. Measured (``hil bench can``):
-at the station's 350 frames/s the receive costs what a bare python-can client decoding each
-frame with cantools costs (0.92-1.07x), at 2000 frames/s 0.86-0.94x of it.
+at the station's 350 frames/s the receive costs 0.97-0.98x what a bare python-can client
+decoding each frame with cantools costs, at 2000 frames/s 0.81-0.89x, and 1.48-1.49x a bare
+python-can bus that decodes nothing.
 
 What the driver reports as a device fault (the image comes back with ``ok`` False, so the
 program holds the valves safe; see ``hil.lfd`` for when a fault stops the process):
@@ -318,16 +319,8 @@ class CanDevice(Device):
             waiting = self._reopen(now)
             if waiting is not None:
                 return self._image([waiting])
-        problems: list[str] = []
-        assert self.bus is not None
         try:
-            for _ in range(MAX_FRAMES_PER_CYCLE):
-                msg = self.bus.recv(timeout=0)
-                if msg is None:
-                    break
-                problem = self._take(msg, now)
-                if problem is not None:
-                    problems.append(problem)
+            problems = self._drain(now)
         except (can.CanError, OSError) as exc:
             self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
             return self._image([str(self.fault)])
@@ -348,50 +341,71 @@ class CanDevice(Device):
         self.fault = problems[0] if problems else None
         return self._image(problems)
 
-    def _take(self, msg: can.Message, now: float) -> str | None:
-        """Check one frame and take its values (the per-frame hot path: no formatting unless
-        something is wrong)."""
-        if msg.is_error_frame:
-            self.error_frames += 1
-            if msg.arbitration_id & CAN_ERR_BUSOFF:
-                self.bus_off = True
-            return describe_error_frame(msg)
-        self.bus_off = False
-        rx = None if msg.is_extended_id else self._rx_plan.get(msg.arbitration_id)
+    def _drain(self, now: float) -> list[str]:
+        """Take every frame that arrived, each checked; what is wrong with any, named. The
+        per-frame hot path: what it touches is held in locals and nothing is formatted unless
+        a frame is wrong (measured in ``hil bench can``)."""
+        assert self.bus is not None
+        recv, plan, counters = self.bus.recv, self._rx_plan, self.counters
+        latest, contents, seen = self.latest, self._content, self.seen
+        problems: list[str] = []
+        good = lost = 0
+        bus_off = self.bus_off
+        try:
+            for _ in range(MAX_FRAMES_PER_CYCLE):
+                msg = recv(timeout=0)
+                if msg is None:
+                    break
+                if msg.is_error_frame:
+                    self.error_frames += 1
+                    bus_off = bus_off or bool(msg.arbitration_id & CAN_ERR_BUSOFF)
+                    problems.append(describe_error_frame(msg))
+                    continue
+                bus_off = False  # frames flow again
+                rx = None if msg.is_extended_id else plan.get(msg.arbitration_id)
+                data = msg.data
+                if rx is None or len(data) != rx[1]:
+                    self.malformed += 1
+                    problems.append(self._malformed(msg, rx))
+                    continue
+                name, _, decoder, checks, counter, content = rx
+                frame = int.from_bytes(data, "little")
+                if counter is not None:
+                    value = frame >> counter[0] & counter[1]
+                    last = counters.get(name)
+                    if last is not None:
+                        lost += (value - last - 1) & counter[1]
+                    counters[name] = value
+                problem = None
+                if checks is None:
+                    problem = decoder.check(data, frame)
+                else:  # the decoder's raw range checks, inline
+                    for shift, mask, sign, first, end, _ in checks:
+                        v = ((frame >> shift & mask) ^ sign) - sign
+                        if v < first or v > end:
+                            problem = decoder.check(data, frame)
+                            break
+                if problem is not None:
+                    self.malformed += 1
+                    problems.append(problem)
+                    continue
+                latest[name] = data
+                contents[name] = frame & content
+                seen[name] = now
+                good += 1
+        finally:
+            self.frames += good
+            self.lost_frames += lost
+            self.bus_off = bus_off
+        return problems
+
+    def _malformed(self, msg: can.Message, rx: RxPlan | None) -> str:
         data = msg.data
         if rx is None:
-            self.malformed += 1
             return (f"frame 0x{msg.arbitration_id:03X}: unknown id ({len(data)} bytes "
                     f"{bytes(data).hex(' ')}) in the station's range")
-        name, length, decoder, checks, counter, content = rx
-        if len(data) != length:
-            self.malformed += 1
-            return (f"frame 0x{msg.arbitration_id:03X} {name}: {len(data)} bytes, "
-                    f"expected {length}")
-        frame = int.from_bytes(data, "little")
-        if counter is not None:
-            start, mask = counter
-            value = frame >> start & mask
-            last = self.counters.get(name)
-            if last is not None:
-                self.lost_frames += (value - last - 1) & mask
-            self.counters[name] = value
-        if checks is None:
-            problem = decoder.check(data, frame)
-            if problem is not None:
-                self.malformed += 1
-                return problem
-        else:  # the decoder's raw range checks, inline
-            for shift, mask, sign, first, last, _ in checks:
-                v = ((frame >> shift & mask) ^ sign) - sign
-                if v < first or v > last:
-                    self.malformed += 1
-                    return decoder.check(data, frame)
-        self.latest[name] = data
-        self._content[name] = frame & content
-        self.seen[name] = now
-        self.frames += 1
-        return None
+        return (f"frame 0x{msg.arbitration_id:03X} {rx[0]}: {len(data)} bytes, "
+                f"expected {rx[1]}")
 
     def _refresh(self) -> None:
         """Scale into the image's values the messages whose content changed."""
