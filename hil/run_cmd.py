@@ -195,9 +195,9 @@ def _run(args: argparse.Namespace, stopper: Stopper) -> int:
                                       "profile": json.dumps(profile.document)})
         if profile.telemetry.enabled:
             telemetry = Telemetry(profile.telemetry, profile.station, profile.document,
-                                  lambda: runtime_ref["rt"].status if "rt" in runtime_ref
-                                  else {}, inbox, profile_mod.schema(), profile.folder,
-                                  recorder, wait_when_full=opened.clock is not None)
+                                  lambda: runtime_ref["rt"].current_status()
+                                  if "rt" in runtime_ref else {}, inbox, profile_mod.schema(),
+                                  profile.folder, recorder, wait_when_full=opened.clock is not None)
         shared = None
         if args.imitate_from:
             shared = fetch_taught(telemetry, profile, args.imitate_from)

@@ -329,6 +329,11 @@ class Runtime:
         if self.telemetry is not None:
             self.telemetry.publish("stats", LIVE_WINDOW, self._live_status)
 
+    def current_status(self) -> dict[str, Any]:
+        """What the status queryable answers (on Zenoh's thread): the statistics of the last
+        report (once a second), with the phase and the fault as they are now."""
+        return {**self.status, "phase": self.program.phase.name, "fault": self.program.fault}
+
     def _live_status(self, last: int) -> dict[str, Any]:
         return dict(self._status(last))
 

@@ -115,3 +115,15 @@ def test_station_of_the_emulators_forces_the_contracts_safe_state():
     st.watchdog_tripped = True
     assert st.output_bits() == {"x_extend": False, "x_retract": False, "y_extend": False,
                                 "y_retract": False, "z_down": False, "magnet": True}
+
+
+def test_the_status_answers_the_phase_of_now_not_of_the_last_report():
+    """The statistics are reported once a second; the phase a query gets is the program's at
+    the moment of the query (a query right after a phase began got the one before)."""
+    rt, _recorder, _device = run_with(max_s=1.0)
+    assert rt.program.phase is not Phase.IDLE
+    rt.status = {**rt.status, "phase": "IDLE", "fault": None}  # a report a second old
+    status = rt.current_status()
+    assert status["phase"] == rt.program.phase.name
+    assert status["fault"] == rt.program.fault
+    assert status["cycles"] == rt.status["cycles"]  # the statistics stay the report's
