@@ -152,7 +152,8 @@ def describe_error_frame(msg: can.Message) -> str:
 
 
 Imager = Callable[[bytearray, int], None]
-"""Takes a message's newest frame (its data, and as a little-endian integer) into the image."""
+"""Takes a message's newest frame into the image's values: its data, and its content (the data
+as a little-endian integer, the rolling counter's bits cleared)."""
 RxPlan = tuple[str, int, Decoder, list[tuple[int, int, int, int, int, Field]] | None,
                tuple[int, int] | None, int]
 """What a received id is checked against: message name, length, decoder, the decoder's raw
@@ -191,6 +192,12 @@ class CanDevice(Device):
         except KeyError as exc:
             raise DeviceConfigurationError(f"{self.dbc}: no message {exc}") from None
         self.status = self._status_values()
+        for name in TRANSDUCERS:
+            signals = {s.name for s in self.db.get_message_by_name(name).signals}
+            for needed in ("position", "status"):
+                if needed not in signals:
+                    raise DeviceConfigurationError(f"{self.dbc}: {name} has no signal "
+                                                   f"{needed!r}")
         self.limits = {m.name: (self.config.feedback_stale_s if m.name == "VALVE_FEEDBACK"
                                 else self.config.stale_s)
                        for m in self.rx.values() if m.name not in TEST_BENCH}
@@ -202,9 +209,11 @@ class CanDevice(Device):
         self._content: dict[str, int] = {}
         """The newest good frame of each message without its counter: what the image is made
         of. A message's values are scaled into the image only when this changes."""
-        self._image_content: dict[str, int] = {}
+        self._scaled: dict[str, int] = {}
+        """The content whose values are in the image's dicts (``_refresh`` replaces it when
+        it scales a message)."""
         self._imaged: dict[str, int] | None = None
-        """The content the last image was made of."""
+        """The ``_scaled`` the last image was made from."""
         self._last_image: InputImage | None = None
         self._bits = dict.fromkeys(INPUT_BITS, False)
         self._words = {f"{axis}_position": INVALID_WORD for axis in TRANSDUCERS.values()}
@@ -291,7 +300,7 @@ class CanDevice(Device):
         bits = dict(outputs.bits)
         if MAGNET not in bits:
             self._refresh()
-            if self.feedback is None:
+            if self.feedback is None or MAGNET not in self.feedback:
                 return
             bits[MAGNET] = bool(self.feedback[MAGNET])
         if self.bus is None:
@@ -409,13 +418,13 @@ class CanDevice(Device):
 
     def _refresh(self) -> None:
         """Scale into the image's values the messages whose content changed."""
-        content, imaged = self._content, self._image_content
-        if content == imaged:
+        content, scaled = self._content, self._scaled
+        if content == scaled:
             return
         for name, c in content.items():
-            if imaged.get(name) != c:
+            if scaled.get(name) != c:
                 self._imagers[name](self.latest[name], c)
-        self._image_content = dict(content)
+        self._scaled = dict(content)
 
     def _transducer_imager(self, message: str, axis: str) -> Imager:
         """A transducer's position word from its two signals, scaled inline (not the whole
@@ -457,11 +466,11 @@ class CanDevice(Device):
 
     def _valve_feedback(self, v: dict[str, float]) -> None:
         self.feedback = v
-        self._data = {**self._data, "valve_timed_out": int(v["timed_out"])}
+        self._data = {**self._data, "valve_timed_out": int(v.get("timed_out", 0))}
 
     def _workpiece(self, v: dict[str, float]) -> None:
         """The test bench's measurement, where there is one."""
-        self._data = dict(self._data,workpiece_x=to_word(round(v["workpiece_x"] * 10)),
+        self._data = dict(self._data, workpiece_x=to_word(round(v["workpiece_x"] * 10)),
                           workpiece_y=to_word(round(v["workpiece_y"] * 10)),
                           workpiece_held=int(v["workpiece_held"]))
 
@@ -469,9 +478,9 @@ class CanDevice(Device):
         """The process image from the newest values; the same values give the same image."""
         last = self._last_image
         if (not problems and last is not None and last.ok
-                and self._image_content is self._imaged):
+                and self._scaled is self._imaged):
             return last
-        self._imaged = self._image_content
+        self._imaged = self._scaled
         fault = None
         if problems:
             fault = "; ".join(problems[:3]) + (f" (+{len(problems) - 3} more)"
@@ -498,7 +507,7 @@ class CanDevice(Device):
         self._tx_counter = (self._tx_counter + 1) % 16
         command = {name: int(bool(bits.get(name, False))) for name in OUTPUT_BITS}
         if MAGNET not in bits:
-            command[MAGNET] = int(bool(self.feedback and self.feedback[MAGNET]))
+            command[MAGNET] = int(bool(self.feedback and self.feedback.get(MAGNET, 0)))
         command["counter"] = self._tx_counter
         self.bus.send(can.Message(arbitration_id=self.command.frame_id, is_extended_id=False,
                                   data=self.command.encode(command)), timeout=0.002)

@@ -48,10 +48,6 @@ class Field:
     low: float
     high: float
 
-    def raw(self, frame: int) -> int:
-        """This signal's raw value in a frame read as one little-endian integer."""
-        return ((frame >> self.shift & self.mask) ^ self.sign_bit) - self.sign_bit
-
     def physical(self, raw: int) -> float:
         return raw * self.scale + self.offset
 

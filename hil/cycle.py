@@ -220,8 +220,9 @@ class StageTimes:
     ``time.perf_counter`` and ``time.thread_time`` (about 0.1 us and 0.3 us here, under 5 us a
     cycle for the six stages). An overrun is owed to the host when the cycle woke late by more
     than its work took, or when its longest stage is one of the bridge's own and its thread ran
-    for less than ``OFF_CPU`` of it (the host took the CPU); to the garbage collector (``gc``)
-    when its pauses took more than ``OFF_CPU`` of the work; to the device when the longest
+    for less than ``OFF_CPU`` of it (the host took the CPU); before those, to the garbage
+    collector (``gc``) when its pauses took more than ``OFF_CPU`` of the cycle's lateness and
+    work together (a pause in the wait makes the cycle late); to the device when the longest
     stage waits for it (``read``, ``write``); else to that stage: the bridge's own work."""
 
     def __init__(self) -> None:
@@ -254,13 +255,13 @@ class StageTimes:
     def overrun(self, lateness: float, skipped: int = 0, collecting: float = 0.0) -> str:
         """Count the cause of this cycle's overrun (see the class doc) and the slots it made
         the schedule skip; return the cause. ``collecting``: the garbage collector's pauses
-        during the cycle."""
+        from the wait for this cycle to its end."""
         cycle, self._cycle = self._cycle, {}
         work = sum(wall for wall, _ in cycle.values())
-        if not cycle or lateness > work:
-            cause = "host"
-        elif collecting > OFF_CPU * work:
+        if collecting > OFF_CPU * (max(lateness, 0.0) + work):
             cause = "gc"
+        elif not cycle or lateness > work:
+            cause = "host"
         else:
             stage = max(cycle, key=lambda name: cycle[name][0])
             wall, used = cycle[stage]

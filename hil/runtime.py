@@ -127,6 +127,8 @@ class Runtime:
         self._events_seen = 0
         self._stop_sent = False
         self.status: dict[str, Any] = {}
+        self.phase_now: tuple[str, str | None] = (program.phase.name, program.fault)
+        """The phase and fault after the last step, as one tuple (read by other threads)."""
 
     def request_stop(self, reason: str = "stop requested") -> None:
         """Ask the loop to end after writing safe outputs (from a signal handler)."""
@@ -142,22 +144,23 @@ class Runtime:
         ``stall_after_s``: report a cycle that has not finished after this long (real time
         only; default the profile's ``max_cycle_ms``)."""
         clock = self.clock
-        self.schedule = Schedule(self.period, clock.now() + self.period)
-        limit_slots = int(max_seconds / self.period)
-        watch = None
-        if getattr(clock, "real", False):
-            watch = StallWatch(self, stall_after_s or self.program.profile.cycle.max_cycle_s)
-        try:
-            with self.stats.gc:  # the set-up's heap frozen out of the collector's way
+        with self.stats.gc:  # the set-up's heap frozen out of the collector's way, before
+            # the first deadline is set: the collection that precedes the freeze takes ms
+            self.schedule = Schedule(self.period, clock.now() + self.period)
+            limit_slots = int(max_seconds / self.period)
+            watch = None
+            if getattr(clock, "real", False):
+                watch = StallWatch(self, stall_after_s or self.program.profile.cycle.max_cycle_s)
+            try:
                 while (not self.program.done and self.crashed is None
                        and self.schedule.slot < limit_slots):
                     if self.stop_reason is not None and not self._stop_sent:
                         self.pending.append(Stop())
                         self._stop_sent = True
                     self._cycle()
-        finally:
-            if watch is not None:
-                watch.close()
+            finally:
+                if watch is not None:
+                    watch.close()
         if self.last_outputs is not None and self.crashed is None:
             self.device.write(safe_image(self.last_outputs))
         final = self._status()
@@ -174,9 +177,9 @@ class Runtime:
     def _cycle(self) -> None:
         clock, schedule, stats = self.clock, self.schedule, self.stats
         deadline = schedule.deadline()
+        collected = stats.gc.total_s  # before the wait: a pause there makes the cycle late
         woke = clock.wait_until(deadline)
         start = clock.now()
-        collected = stats.gc.total_s
         self.cycle_started = time.monotonic()
         stats.lateness.add(woke - deadline)
         stats.wake_return.add(start - woke)
@@ -192,6 +195,7 @@ class Runtime:
                 self.watchdog.rearm()
             self._stage("step", slot)
             outputs = self.program.step(inputs, slot, tuple(batch.commands))
+            self.phase_now = (self.program.phase.name, self.program.fault)
             self._stage("write", slot)
             t_write = clock.now()
             self.device.write(outputs)
@@ -331,14 +335,17 @@ class Runtime:
 
     def current_status(self) -> dict[str, Any]:
         """What the status queryable answers (on Zenoh's thread): the statistics of the last
-        report (once a second), with the phase and the fault as they are now."""
-        return {**self.status, "phase": self.program.phase.name, "fault": self.program.fault}
+        report (once a second), with the phase and the fault of the last step (taken together
+        by the cycle, so they belong to one another)."""
+        phase, fault = self.phase_now
+        return {**self.status, "phase": phase, "fault": fault}
 
     def _live_status(self, last: int) -> dict[str, Any]:
         return dict(self._status(last))
 
     def _status(self, last: int | None = None) -> dict[str, Any]:
-        """The statistics and where the process is; also what the status queryable answers."""
+        """The statistics and where the process is (published once a second; the status
+        queryable answers it with the phase of now, ``current_status``)."""
         report: dict[str, Any] = dict(self.stats.report(self.schedule, last))
         if self.telemetry is not None:
             report["telemetry_dropped"] = self.telemetry.dropped

@@ -308,3 +308,16 @@ def test_a_big_endian_transducer_is_decoded_by_cantools(tmp_path):
     finally:
         device.shutdown()
         node.shutdown()
+
+
+def test_a_dbc_whose_transducer_lacks_a_signal_is_named_at_configure(tmp_path):
+    from hil.device import DeviceConfigurationError
+
+    text = (profile.PROFILE_DIR / "gantry.dbc").read_text()
+    dbc = tmp_path / "no-position.dbc"
+    dbc.write_text(text.replace(' SG_ position : 0|24@1- (0.01,0) [-50|600] "mm" BRIDGE\n', ""))
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
+                     ['can.interface="virtual"', 'can.channel="unused"'])
+    device = CanDevice(can_config(p), dbc, p.axes)
+    with pytest.raises(DeviceConfigurationError, match="Y_TRANSDUCER has no signal 'position'"):
+        device.configure()

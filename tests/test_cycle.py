@@ -141,6 +141,7 @@ class FakeTimes:
     ("journal", 0.012, 0.011, 0.0, 0.008, "gc"),  # the collector's pause, in any stage
     ("journal", 0.012, 0.011, 0.0, 0.002, "journal"),  # a short pause does not explain it
     ("read", 0.012, 0.0001, 0.0, 0.009, "gc"),
+    ("step", 0.002, 0.002, 0.011, 0.011, "gc"),  # late because the collector paused the wait
     ("step", 0.012, 0.001, 0.0, 0.0, "host"),        # the step's thread did not run: the host
     ("journal", 0.012, 0.0005, 0.0, 0.0, "host"),
     ("read", 0.012, 0.0001, 0.0, 0.0, "read"),       # waiting for the device

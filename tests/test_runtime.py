@@ -124,6 +124,28 @@ def test_the_status_answers_the_phase_of_now_not_of_the_last_report():
     assert rt.program.phase is not Phase.IDLE
     rt.status = {**rt.status, "phase": "IDLE", "fault": None}  # a report a second old
     status = rt.current_status()
-    assert status["phase"] == rt.program.phase.name
+    assert status["phase"] == rt.program.phase.name != "IDLE"
     assert status["fault"] == rt.program.fault
     assert status["cycles"] == rt.status["cycles"]  # the statistics stay the report's
+
+
+def test_the_first_cycle_is_not_late_for_the_freeze(monkeypatch):
+    """The collection before the heap is frozen takes milliseconds: it comes before the first
+    deadline is set, so the first cycle does not start late for it."""
+    import gc
+    import time
+
+    from hil_tools.station.in_process import SimDevice
+
+    from hil.cycle import RealClock
+
+    collect = gc.collect
+    monkeypatch.setattr(gc, "collect", lambda *a: (time.sleep(0.3), collect(*a))[1])
+    p = profile.load(overrides=['lfd.demonstration="simulation"'])
+    device = SimDevice(p)
+    device.configure()
+    device.activate()
+    rt = Runtime(Program(p), device, RealClock())
+    report = rt.run(0.1)
+    assert report["cycles"] >= 5
+    assert report["lateness_max_us"] < 200_000  # not the 300 ms the collection took

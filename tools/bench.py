@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import importlib
 
+from hil.errors import UserError
+
 BENCHES = {"cells": "hil_tools.bench_cells", "cycle": "hil_tools.bench_cycle",
            "can": "hil_tools.bench_can", "fleet": "hil_tools.bench_fleet",
            "lfd": "hil_tools.bench_lfd"}
@@ -21,5 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.period_ms and args.which != "cycle":
+        raise UserError(f"--period-ms: only hil bench cycle takes a period (not {args.which})")
     result: int = importlib.import_module(BENCHES[args.which]).run(args)
     return result

@@ -9,14 +9,15 @@ For periods of 2 ms and 10 ms (or those ``--period-ms`` names):
 - the per-cycle I/O time of the S7 driver (``read`` + ``write``, five requests) against the S7
   emulator in its own process, next to a minimal hand-written Modbus/TCP client over a raw
   socket and pymodbus's synchronous client doing the same five requests to the same server,
-  in alternating blocks (the driver keeps its own client while pymodbus's costs more than 1.3x
-  the raw one);
+  in alternating blocks (the driver keeps its own client: it pipelines, where pymodbus's
+  synchronous client has one request outstanding; the figure shows what that client costs);
 - the cost of the telemetry publish inside the cycle, as the runtime does it (a state sample
   handed to the publisher), at the headline period.
 
 Targets: mean period error below 0.01 %, I/O within 1.3x of the raw client, publish p50 below
 10 us. ``--period-ms MS`` (repeatable) measures those periods instead. ``--json`` prints one
-object with the figures of the headline period (``period_ms``: 10 ms, or the one asked for)
+object with the figures of the headline period (``period_ms``: 10 ms when measured, else the
+longest asked for)
 under the documented keys and all figures under ``periods``.
 """
 
@@ -471,8 +472,8 @@ def run(args: argparse.Namespace) -> int:
           f"against {r['bridge_wakeup_p50_us']:.1f} us: {r['foxglove_ratio']:.2f}x "
           f"(target <= 1.2x)")
     io_share = r["pipelined_io_p99_us"] / (r["period_ms"] * 1000) * 100
-    print(f"the pipelined S7 I/O at {at}: p99 {r['pipelined_io_p99_us']:.0f} us, "
-          f"{io_share:.0f} % of the period")
+    print(f"the pipelined S7 I/O (measured free-running): p99 {r['pipelined_io_p99_us']:.0f} "
+          f"us, {io_share:.0f} % of a {at} period")
     print(f"targets at {at}: period error {abs(r['period_error_pct']):.5f} % "
           f"({'met' if abs(r['period_error_pct']) < 0.01 else 'MISSED'}), I/O ratio "
           f"{'met' if r['io_ratio_vs_raw'] <= 1.3 else 'MISSED'}, publish "

@@ -19,6 +19,7 @@ import io
 import json
 import os
 import re
+import shutil
 import threading
 import time
 from pathlib import Path
@@ -27,7 +28,9 @@ from typing import Any
 from hil.cycle import IO_STAGES, STAGES
 from hil.errors import UserError
 
-OWN_STAGES = tuple(stage for stage in STAGES if stage not in IO_STAGES)
+OWN_CAUSES = (*(stage for stage in STAGES if stage not in IO_STAGES), "gc")
+"""The causes that are the bridge's own work: its stages other than the device's, and its
+garbage collector."""
 
 ROUND_LIMIT_S = 300.0
 RSS_ALLOWANCE_KB = 30 * 1024
@@ -74,7 +77,9 @@ def one_round(number: int, args: argparse.Namespace) -> dict[str, Any]:
     """One ``hil run``; its exit status and the faults its progress lines name."""
     from hil.cli import main
 
-    argv = ["run", "--no-plots", "--out", str(args.out / f"round-{number}"),
+    folder = args.out / f"round-{number}"
+    shutil.rmtree(folder, ignore_errors=True)  # an earlier soak's round is not this one's
+    argv = ["run", "--no-plots", "--out", str(folder),
             "--timeout", str(ROUND_LIMIT_S)]
     if args.profile:
         argv += ["--profile", args.profile]
@@ -85,9 +90,10 @@ def one_round(number: int, args: argparse.Namespace) -> dict[str, Any]:
     with contextlib.redirect_stdout(captured), contextlib.redirect_stderr(captured):
         status = main(argv)
     text = captured.getvalue()
-    (args.out / f"round-{number}" / "output.txt").write_text(text)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "output.txt").write_text(text)
     device_faults = re.findall(r"\] device fault: ([^;\n]*)", text)
-    summary = args.out / f"round-{number}" / "summary.json"
+    summary = folder / "summary.json"
     stats = json.loads(summary.read_text()).get("stats", {}) if summary.exists() else {}
     return {"round": number, "status": status, "seconds": time.monotonic() - t0,
             "cycles": stats.get("cycles", 0),
@@ -101,7 +107,7 @@ def one_round(number: int, args: argparse.Namespace) -> dict[str, Any]:
 
 def attribution(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     """The overruns of every round by cause, summed; ``own_work_overruns``: those owed to the
-    bridge's own stages (neither the host nor a wait for the device)."""
+    bridge's own work (``OWN_CAUSES``: neither the host nor a wait for the device)."""
     overruns: dict[str, int] = {}
     skipped: dict[str, int] = {}
     for r in rounds:
@@ -109,7 +115,7 @@ def attribution(rounds: list[dict[str, Any]]) -> dict[str, Any]:
             overruns[cause] = overruns.get(cause, 0) + n
         for cause, n in r["skipped_by_cause"].items():
             skipped[cause] = skipped.get(cause, 0) + n
-    own = sum(n for cause, n in overruns.items() if cause != "host" and cause not in IO_STAGES)
+    own = sum(n for cause, n in overruns.items() if cause in OWN_CAUSES)
     return {"cycles": sum(r["cycles"] for r in rounds), "overruns_by_cause": overruns,
             "skipped_by_cause": skipped, "own_work_overruns": own}
 
@@ -118,7 +124,7 @@ def attribution_line(report: dict[str, Any]) -> str:
     causes = ", ".join(f"{cause} {n} ({report['skipped_by_cause'].get(cause, 0)} skipped)"
                        for cause, n in sorted(report["overruns_by_cause"].items())) or "none"
     return (f"  {report['cycles']} cycles; overruns by cause (slots skipped): {causes}; owed "
-            f"to the bridge's own work ({', '.join(OWN_STAGES)}): "
+            f"to the bridge's own work ({', '.join(OWN_CAUSES)}): "
             f"{report['own_work_overruns']}")
 
 
