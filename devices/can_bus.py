@@ -202,7 +202,6 @@ class CanDevice(Device):
                                 else self.config.stale_s)
                        for m in self.rx.values() if m.name not in TEST_BENCH}
         self.counters: dict[str, int] = {}
-        self.by_name = {m.name: m for m in self.rx.values()}
         self.decoders = {m.name: Decoder(m) for m in self.rx.values()}
         self.latest: dict[str, bytearray] = {}
         """The newest good frame of each message (checked, not yet scaled)."""
@@ -212,15 +211,13 @@ class CanDevice(Device):
         self._scaled: dict[str, int] = {}
         """The content whose values are in the image's dicts (``_refresh`` replaces it when
         it scales a message)."""
-        self._imaged: dict[str, int] | None = None
-        """The ``_scaled`` the last image was made from."""
         self._last_image: InputImage | None = None
+        """The image of the values scaled so far (None once ``_refresh`` scaled new ones)."""
         self._bits = dict.fromkeys(INPUT_BITS, False)
         self._words = {f"{axis}_position": INVALID_WORD for axis in TRANSDUCERS.values()}
         self._data = {"valve_timed_out": 0}
         self.feedback: dict[str, float] | None = None
         """What the valve terminal last reported it drives."""
-        self._limits = tuple(self.limits.items())
         self._shortest_limit = min(self.limits.values(), default=0.0)
         self._imagers: dict[str, Imager] = {
             **{m: self._transducer_imager(m, axis) for m, axis in TRANSDUCERS.items()},
@@ -335,7 +332,7 @@ class CanDevice(Device):
             return self._image([str(self.fault)])
         seen = self.seen
         if seen and now - min(seen.values()) > self._shortest_limit:  # one C call if none is
-            for name, limit in self._limits:
+            for name, limit in self.limits.items():
                 age = now - seen[name]
                 if age > limit:
                     problems.append(f"{NODE_NAMES[name]} silent for {age * 1000:.0f} ms "
@@ -425,6 +422,7 @@ class CanDevice(Device):
             if scaled.get(name) != c:
                 self._imagers[name](self.latest[name], c)
         self._scaled = dict(content)
+        self._last_image = None
 
     def _transducer_imager(self, message: str, axis: str) -> Imager:
         """A transducer's position word from its two signals, scaled inline (not the whole
@@ -477,10 +475,8 @@ class CanDevice(Device):
     def _image(self, problems: list[str]) -> InputImage:
         """The process image from the newest values; the same values give the same image."""
         last = self._last_image
-        if (not problems and last is not None and last.ok
-                and self._scaled is self._imaged):
+        if not problems and last is not None and last.ok:
             return last
-        self._imaged = self._scaled
         fault = None
         if problems:
             fault = "; ".join(problems[:3]) + (f" (+{len(problems) - 3} more)"

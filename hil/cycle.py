@@ -165,6 +165,12 @@ class Schedule:
         return skipped
 
 
+def causes_line(overruns_by_cause: dict[str, int], skipped_by_cause: dict[str, int]) -> str:
+    """The overruns of each cause with the slots they skipped, as one line ("none" if none)."""
+    return ", ".join(f"{cause} {n} ({skipped_by_cause.get(cause, 0)} skipped)"
+                     for cause, n in sorted(overruns_by_cause.items())) or "none"
+
+
 class CycleStats:
     """Per-cycle figures of a run (microseconds in the report)."""
 

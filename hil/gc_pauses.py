@@ -7,13 +7,14 @@ tracked object: a ``hil run`` process holds about 42 000 once set up (Zenoh, num
 profile, the program), and collecting them took 13 ms here, longer than a 10 ms cycle; a
 10-minute real-time run had one cycle whose journal stage ran 7 ms on the CPU (18 us p50), the
 one overrun owed to the bridge's own work, and 15 Modbus replies read too late; frozen, the
-same run had no such overrun and 1 late reply (``hil soak --minutes 10``). ``gc.freeze`` (the
-standard library's answer for a long-lived heap) moves what exists when the loop starts into a
-permanent generation that collections do
-not scan; what the loop allocates is still collected. Measured on the default run: a full
-collection 0.02 ms with the heap frozen against 6.7-13 ms without; 4 collections in the 70 s
-run, the longest 0.23 ms. ``GcPauses`` times each collection through ``gc.callbacks`` (two
-clock reads a collection), so the cycle can name the collector as an overrun's cause."""
+same run had no such overrun and 1 late reply (``hil soak --minutes 10``).
+
+``gc.freeze`` (the standard library's answer for a long-lived heap) moves what exists when the
+loop starts into a permanent generation that collections do not scan; what the loop allocates
+is still collected. Measured on the default run: a full collection 0.02 ms with the heap frozen
+against 6.7-13 ms without; 4 collections in the 70 s run, the longest 0.23 ms. ``GcPauses``
+times each collection through ``gc.callbacks`` (two clock reads a collection), so the cycle can
+name the collector as an overrun's cause."""
 
 from __future__ import annotations
 

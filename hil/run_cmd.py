@@ -23,7 +23,7 @@ from hil import profile as profile_mod
 from hil.children import StartCancelled
 from hil.commands import Inbox
 from hil.contract import SAFE_STATE
-from hil.cycle import RealClock
+from hil.cycle import RealClock, causes_line
 from hil.device import DeviceConfigurationError
 from hil.errors import UserError
 from hil.journal import Journal
@@ -363,10 +363,8 @@ def print_summary(summary: dict[str, Any], say: Callable[[str], None]) -> None:
         f"max {s['lateness_max_us']:.0f} us, I/O p50 {s['io_p50_us']:.0f} us "
         f"p99 {s['io_p99_us']:.0f} us")
     if s.get("overruns_by_cause"):
-        skipped = s.get("skipped_by_cause", {})
-        say("overruns by cause (slots skipped): " + ", ".join(
-            f"{cause} {n} ({skipped.get(cause, 0)})"
-            for cause, n in sorted(s["overruns_by_cause"].items())))
+        say("overruns by cause (slots skipped): "
+            + causes_line(s["overruns_by_cause"], s.get("skipped_by_cause", {})))
     if "gc_collections" in s:
         say(f"garbage collector (the set-up's heap frozen): {s['gc_collections']} collections, "
             f"the longest {s['gc_pause_max_us']:.0f} us")

@@ -17,8 +17,7 @@ For periods of 2 ms and 10 ms (or those ``--period-ms`` names):
 Targets: mean period error below 0.01 %, I/O within 1.3x of the raw client, publish p50 below
 10 us. ``--period-ms MS`` (repeatable) measures those periods instead. ``--json`` prints one
 object with the figures of the headline period (``period_ms``: 10 ms when measured, else the
-longest asked for)
-under the documented keys and all figures under ``periods``.
+longest asked for) under the documented keys and all figures under ``periods``.
 """
 
 from __future__ import annotations
@@ -370,8 +369,8 @@ def publish_cost(period: float, cycles: int) -> dict[str, float]:
 
 
 def measure(quick: bool, periods_ms: tuple[float, ...] = PERIODS_MS) -> dict[str, Any]:
-    """Every figure; the top-level ones at the headline period (the one asked for, or 10 ms,
-    or the longest asked)."""
+    """Every figure; the top-level ones at the headline period (10 ms when measured, else the
+    longest asked for)."""
     seconds = 1.0 if quick else 8.0
     headline = 10.0 if 10.0 in periods_ms else max(periods_ms)
     periods: dict[str, Any] = {}

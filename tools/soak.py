@@ -22,10 +22,11 @@ import re
 import shutil
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
-from hil.cycle import IO_STAGES, STAGES
+from hil.cycle import IO_STAGES, STAGES, causes_line
 from hil.errors import UserError
 
 OWN_CAUSES = (*(stage for stage in STAGES if stage not in IO_STAGES), "gc")
@@ -108,21 +109,18 @@ def one_round(number: int, args: argparse.Namespace) -> dict[str, Any]:
 def attribution(rounds: list[dict[str, Any]]) -> dict[str, Any]:
     """The overruns of every round by cause, summed; ``own_work_overruns``: those owed to the
     bridge's own work (``OWN_CAUSES``: neither the host nor a wait for the device)."""
-    overruns: dict[str, int] = {}
-    skipped: dict[str, int] = {}
+    overruns: Counter[str] = Counter()
+    skipped: Counter[str] = Counter()
     for r in rounds:
-        for cause, n in r["overruns_by_cause"].items():
-            overruns[cause] = overruns.get(cause, 0) + n
-        for cause, n in r["skipped_by_cause"].items():
-            skipped[cause] = skipped.get(cause, 0) + n
+        overruns.update(r["overruns_by_cause"])
+        skipped.update(r["skipped_by_cause"])
     own = sum(n for cause, n in overruns.items() if cause in OWN_CAUSES)
-    return {"cycles": sum(r["cycles"] for r in rounds), "overruns_by_cause": overruns,
-            "skipped_by_cause": skipped, "own_work_overruns": own}
+    return {"cycles": sum(r["cycles"] for r in rounds), "overruns_by_cause": dict(overruns),
+            "skipped_by_cause": dict(skipped), "own_work_overruns": own}
 
 
 def attribution_line(report: dict[str, Any]) -> str:
-    causes = ", ".join(f"{cause} {n} ({report['skipped_by_cause'].get(cause, 0)} skipped)"
-                       for cause, n in sorted(report["overruns_by_cause"].items())) or "none"
+    causes = causes_line(report["overruns_by_cause"], report["skipped_by_cause"])
     return (f"  {report['cycles']} cycles; overruns by cause (slots skipped): {causes}; owed "
             f"to the bridge's own work ({', '.join(OWN_CAUSES)}): "
             f"{report['own_work_overruns']}")
