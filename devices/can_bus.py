@@ -8,9 +8,9 @@ checks every frame: its length, its rolling counter and each signal against its 
 the raw bits with bounds precomputed from cantools' database (``can_frames.Decoder``). Only the
 newest good frame of each message is scaled, and only when it changed (counter aside), into
 the image; ``write`` sends the valve command and the heartbeat. Measured (``hil bench can``):
-at the station's 350 frames/s the receive costs 0.97-0.98x what a bare python-can client
-decoding each frame with cantools costs, at 2000 frames/s 0.81-0.89x, and 1.48-1.49x a bare
-python-can bus that decodes nothing.
+at the station's 350 frames/s the receive costs 0.93-1.01x what a bare python-can client
+decoding each frame with cantools costs, at 2000 frames/s 0.81-0.89x, and 1.48-1.55x a bare
+python-can bus that decodes nothing (eight runs).
 
 What the driver reports as a device fault (the image comes back with ``ok`` False, so the
 program holds the valves safe; see ``hil.lfd`` for when a fault stops the process):
