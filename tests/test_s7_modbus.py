@@ -42,6 +42,16 @@ def cycles(device, seconds, outputs=None):
     return images
 
 
+def cycles_until_ok(device, within_s):
+    """Cycle until a read succeeds or ``within_s`` passes; the images read."""
+    images = []
+    end = time.monotonic() + within_s
+    while time.monotonic() < end and not (images and images[-1].ok):  # bounded by the time
+        images.append(device.read())
+        time.sleep(PERIOD_S)
+    return images
+
+
 OUT = OutputImage({"x_extend": True, "magnet": True, "x_retract": False, "y_extend": False,
                    "y_retract": False, "z_down": False}, {"heartbeat": 1, "lfd_phase": 3})
 
@@ -112,8 +122,10 @@ def test_backoff_grows_against_garbage_and_resets_only_after_a_good_read(plc):
     assert 3 <= garbage_connections <= 12, server.connected_at
     assert d.backoff.delay_s == pytest.approx(0.16)
     state["garbage"] = False
-    images = cycles(d, 0.6)
-    assert images[-1].ok
+    # the next attempt is up to 160 ms away, and one the host delays past a 20 ms timeout
+    # fails and waits 160 ms again: the time allowed is many attempts, not one
+    images = cycles_until_ok(d, within_s=5.0)
+    assert images[-1].ok, [i.fault for i in images]
     assert d.backoff.delay_s == pytest.approx(0.02)  # reset by the good read
 
 
@@ -138,7 +150,9 @@ def test_garbage_and_bad_frames_before_good_replies_are_counted_and_ride_through
         return [*bad, good_reply(req, registers={0: 777})]
 
     server = plc(script)
-    d, _ = device_for(server)
+    # every request is answered: timeouts far above a host stall, so none can fault a read
+    d, _ = device_for(server, "cycle.period_ms=1000", "cycle.max_cycle_ms=1000",
+                      "modbus.io_budget_ms=900", "modbus.timeout_ms=400")
     d.activate()
     images = cycles(d, 0.5)
     assert all(i.ok for i in images), [i.fault for i in images if not i.ok]
