@@ -1,6 +1,7 @@
 """The CAN driver on python-can's virtual bus: decoding, filters, every kind of bad frame."""
 
 import itertools
+import statistics
 import time
 
 import can
@@ -192,12 +193,23 @@ def test_valve_terminal_drops_without_commands():
             send(bridge, db, "VALVE_COMMAND", x_extend=1)
             emulator.run(lambda: False, duration_s=0.01)
         assert emulator.station.output_bits()["x_extend"]
-        send(bridge, db, "BRIDGE_HEARTBEAT", heartbeat=99)
-        emulator.run(lambda: False, duration_s=can_nodes(p).valve_timeout_s + 0.05)  # no command
-        assert not emulator.station.output_bits()["x_extend"]
-        feedback = [f for f in iter(lambda: bridge.recv(timeout=0), None)
-                    if f.arbitration_id == 0x281]
-        assert db.decode_message(0x281, feedback[-1].data)["timed_out"] == 1
+        # no command from now on, the heartbeat kept: short runs until the feedback says timed
+        # out (bounded at 5 s; a host stall at the end of one long run was never stepped)
+        timed_out = []
+        end = time.monotonic() + 5.0
+        for beat in range(100, 1100):  # bounded in count too: 1000 runs of 20 ms
+            if timed_out or time.monotonic() > end:
+                break
+            send(bridge, db, "BRIDGE_HEARTBEAT", heartbeat=beat)  # a new value: not the watchdog
+            emulator.run(lambda: False, duration_s=0.02)
+            timed_out = [f for f in iter(lambda: bridge.recv(timeout=0), None)
+                         if f.arbitration_id == 0x281
+                         and db.decode_message(0x281, f.data)["timed_out"] == 1]
+        assert timed_out, "no timed-out feedback within 5 s"
+        station = emulator.station
+        assert station.command_timed_out and not station.watchdog_tripped  # for the commands
+        assert station.plant.time_s - station.command_at > can_nodes(p).valve_timeout_s
+        assert not station.output_bits()["x_extend"]
     finally:
         emulator_bus.shutdown()
         bridge.shutdown()
@@ -246,14 +258,16 @@ def test_opening_the_bus_never_blocks_a_cycle(server):
     waited, can_bus.OPEN_WAIT_S = can_bus.OPEN_WAIT_S, 0.05
     try:
         device.activate()
-        slowest = 0.0
+        took = []
         for _ in range(20):
             t0 = time.monotonic()
             image = device.read()
-            slowest = max(slowest, time.monotonic() - t0)
+            took.append(time.monotonic() - t0)
             time.sleep(0.01)
         assert not image.ok and "reopen" in image.fault
-        assert slowest < 0.05, f"a read took {slowest * 1000:.0f} ms"
+        # a blocked open takes seconds; a host stall may lengthen a read or two by up to 90 ms
+        assert max(took) < 0.5, f"a read took {max(took) * 1000:.0f} ms"
+        assert statistics.median(took) < 0.01, f"reads took {took}"
     finally:
         can_bus.OPEN_WAIT_S = waited
         device.shutdown()

@@ -4,6 +4,7 @@ wrong told apart (cut, damaged, different), by the reader and by ``hil replay``.
 import json
 import subprocess
 import sys
+import time
 import zlib
 
 import pytest
@@ -96,6 +97,23 @@ def test_the_writer_is_not_the_cycle_thread(tmp_path):
     j.flush()
     j.close()
     assert len(lines(tmp_path / "j.jsonl")) == 3  # header, the record, the end
+
+
+def test_each_record_is_in_the_file_once_written_not_at_close(tmp_path):
+    """One write a record, the file unbuffered: what the writer has taken is in the file while
+    the journal is still open (a killed bridge loses only what was still queued)."""
+    j = Journal(tmp_path / "j.jsonl", tmp_path / "p.toml", {})
+    try:
+        for k in range(3):  # together far smaller than a write buffer
+            j.append(record(k))
+        j.flush()
+        deadline = time.monotonic() + 5.0
+        while j._writer.done < 3 and time.monotonic() < deadline:  # bounded by the time
+            time.sleep(0.01)
+        assert j._writer.done == 3
+        assert len(lines(tmp_path / "j.jsonl")) == 4  # the header and the three, before close
+    finally:
+        j.close()
 
 
 # --- hil replay on a real run's journal ---------------------------------------------------

@@ -158,8 +158,9 @@ def test_a_reply_with_a_wrong_transaction_id_is_named_in_the_timeout(plc):
     def script(req):
         return [good_reply(req.__class__(0, 0, (req.tid + 100) & 0xFFFF, 1, req.pdu))]
 
-    c = client_for(plc(script), timeout=0.05)
-    with pytest.raises(DeviceTimeoutError, match=r"no reply within 50 ms \(got a reply to "
+    # a timeout far above a host stall: the fake's reply comes before it, to be named
+    c = client_for(plc(script), timeout=0.2)
+    with pytest.raises(DeviceTimeoutError, match=r"no reply within 200 ms \(got a reply to "
                                                  r"transaction \d+, asked \d+\)"):
         c.read_bits(2, 0, 8)
     c.close()
@@ -225,13 +226,14 @@ def test_a_stream_of_bytes_that_are_no_reply_still_times_out(plc):
 
     stop = threading.Event()
 
-    def flood(req):
+    def flood(req):  # 8000 chunks 0.5 ms apart: 4 s and more, until the client hangs up
         chunk = b"\xff" * 64
-        return [chunk] * 2000 if not stop.is_set() else []
+        return [chunk] * 8000 if not stop.is_set() else []
 
-    c = client_for(plc(flood), timeout=0.05)
+    # a timeout far above a host stall (the first bytes come before it), far below the flood
+    c = client_for(plc(flood), timeout=0.2)
     t0 = time.monotonic()
-    with pytest.raises(DeviceTimeoutError, match=r"no reply within 50 ms \(got \d+ bytes that "
+    with pytest.raises(DeviceTimeoutError, match=r"no reply within 200 ms \(got \d+ bytes that "
                                                  r"are no Modbus/TCP frame"):
         c.read_bits(2, 0, 8)
     took = time.monotonic() - t0

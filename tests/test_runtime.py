@@ -146,6 +146,8 @@ def test_the_first_cycle_is_not_late_for_the_freeze(monkeypatch):
     device.configure()
     device.activate()
     rt = Runtime(Program(p), device, RealClock())
-    report = rt.run(0.1)
+    report = rt.run(0.5)  # 50 slots: a host stall of up to 90 ms skips 9 of them, not most
+    first = rt.stats.lateness.values()[0]
+    assert first < 0.2  # the first cycle: not the 300 ms late the collection took
+    assert report["lateness_max_us"] < 200_000
     assert report["cycles"] >= 5
-    assert report["lateness_max_us"] < 200_000  # not the 300 ms the collection took

@@ -17,6 +17,14 @@ from hil.device import DeviceConfigurationError
 from hil.image import OutputImage
 
 PERIOD_S = 0.05  # a slow cycle: the fake server is a thread that the host may delay
+ANSWERED = ("cycle.period_ms=1000", "cycle.max_cycle_ms=1000", "modbus.io_budget_ms=900",
+            "modbus.timeout_ms=400")
+"""For tests where every request is answered: timeouts far above a host stall (10-90 ms), so
+none can fault a read; the 20 ms of ``device_for`` stay for the tests about timeouts."""
+BUSY = ("cycle.period_ms=1000", "cycle.max_cycle_ms=1000", "modbus.io_budget_ms=900",
+        "modbus.timeout_ms=100")
+"""As ANSWERED, for the busy tests: a retry is asked while a timeout still fits in the 450 ms
+a call has, so these leave 350 ms for retries."""
 
 
 def device_for(server, *extra):
@@ -42,14 +50,19 @@ def cycles(device, seconds, outputs=None):
     return images
 
 
-def cycles_until_ok(device, within_s):
-    """Cycle until a read succeeds or ``within_s`` passes; the images read."""
+def cycles_until(device, within_s, done):
+    """Cycle until ``done(image)`` holds for a read or ``within_s`` passes; the images read."""
     images = []
     end = time.monotonic() + within_s
-    while time.monotonic() < end and not (images and images[-1].ok):  # bounded by the time
+    while time.monotonic() < end and not (images and done(images[-1])):  # bounded by the time
         images.append(device.read())
         time.sleep(PERIOD_S)
     return images
+
+
+def cycles_until_ok(device, within_s):
+    """Cycle until a read succeeds or ``within_s`` passes; the images read."""
+    return cycles_until(device, within_s, lambda image: image.ok)
 
 
 OUT = OutputImage({"x_extend": True, "magnet": True, "x_retract": False, "y_extend": False,
@@ -69,7 +82,7 @@ def coil_writes(server):
 
 def test_a_good_plc_gives_the_image_and_takes_the_outputs(plc):
     server = plc(lambda req: [good_reply(req, bits={8: True}, registers={0: 1234})])
-    d, _p = device_for(server)
+    d, _p = device_for(server, *ANSWERED)
     d.activate()
     image = d.read()
     assert image.ok and image.bits["x_at_min"] and image.words["x_position"] == 1234
@@ -96,13 +109,23 @@ def test_half_open_plc_is_left_after_a_bounded_number_of_timeouts(plc):
 
 
 def test_a_plc_that_falls_silent_is_left_after_max_timeouts(plc):
-    server = plc(lambda req: [good_reply(req)] if req.connection == 1 and req.index < 4 else [])
+    state = {"silent": False}
+    server = plc(lambda req: [] if state["silent"] else [good_reply(req)])
     d, _ = device_for(server)
-    d.activate()  # the map is checked and answered; then nothing more
-    images = cycles(d, 0.5)
-    faults = [i.fault for i in images]
-    assert any(f"{MAX_TIMEOUTS} timeouts in a row: connection closed" in f for f in faults)
-    assert server.connections >= 2
+    d.activate()
+    # answered until a good read (a probe or read the host delayed past 20 ms is tried again
+    # on a later connection); then nothing more
+    images = cycles_until_ok(d, within_s=5.0)
+    assert images[-1].ok, [i.fault for i in images]
+    state["silent"] = True
+    connected = server.connections
+    closed = f"{MAX_TIMEOUTS} timeouts in a row: connection closed"
+    images = cycles_until(d, 5.0, lambda image: closed in (image.fault or ""))
+    assert closed in images[-1].fault, [i.fault for i in images]
+    assert len(images) == MAX_TIMEOUTS  # one timed-out read a cycle, each on that connection
+    # and a new connection is tried (its check of the map times out too)
+    cycles_until(d, 5.0, lambda image: server.connections > connected)
+    assert server.connections > connected
     d.shutdown()
 
 
@@ -150,9 +173,7 @@ def test_garbage_and_bad_frames_before_good_replies_are_counted_and_ride_through
         return [*bad, good_reply(req, registers={0: 777})]
 
     server = plc(script)
-    # every request is answered: timeouts far above a host stall, so none can fault a read
-    d, _ = device_for(server, "cycle.period_ms=1000", "cycle.max_cycle_ms=1000",
-                      "modbus.io_budget_ms=900", "modbus.timeout_ms=400")
+    d, _ = device_for(server, *ANSWERED)  # every request is answered
     d.activate()
     images = cycles(d, 0.5)
     assert all(i.ok for i in images), [i.fault for i in images if not i.ok]
@@ -169,7 +190,7 @@ def test_exception_2_at_the_first_connect_is_a_profile_error_naming_area_and_add
     address = f"{min(mapped)}..{max(mapped)}"  # the area as the profile maps it, read at once
     server = plc(lambda req: [exception_reply(req, 2) if req.function == function
                               else good_reply(req)])
-    d, _ = device_for(server)
+    d, _ = device_for(server, *ANSWERED)
     with pytest.raises(DeviceConfigurationError, match=rf"io\.{area} \(addresses {address}\): "
                        r".*exception 2 \(illegal data address\); the profile's map does not "
                        r"fit this PLC"):
@@ -180,7 +201,7 @@ def test_exception_3_later_is_a_device_fault(plc):
     state = {"refuse": False}
     server = plc(lambda req: [exception_reply(req, 3) if state["refuse"] and req.function == 4
                               else good_reply(req)])
-    d, _ = device_for(server)
+    d, _ = device_for(server, *ANSWERED)
     d.activate()
     assert d.read().ok
     state["refuse"] = True
@@ -195,7 +216,7 @@ def test_busy_is_asked_again_within_the_budget(plc):
                 good_reply(req)]
 
     server = plc(script)
-    d, _ = device_for(server, "modbus.timeout_ms=5")  # two retries fit in 22.5 ms
+    d, _ = device_for(server, *BUSY)  # two retries fit in the 350 ms
     d.activate()
     image = d.read()
     assert image.ok, image.fault
@@ -204,13 +225,13 @@ def test_busy_is_asked_again_within_the_budget(plc):
 
 def test_busy_beyond_the_budget_is_a_fault(plc):
     server = plc(lambda req: [exception_reply(req, 6) if req.function == 4 else good_reply(req)])
-    d, _ = device_for(server)
+    d, _ = device_for(server, *BUSY)
     d.activate()
     t0 = time.monotonic()
     image = d.read()
     assert not image.ok and "exception 6 (server device busy)" in image.fault
     assert d.busy_retries >= 1
-    assert time.monotonic() - t0 < 1.0  # it gave up (the budget is 22.5 ms a call)
+    assert time.monotonic() - t0 < 1.0  # it gave up (the budget is 450 ms a call)
     assert d.client.connected  # busy is an answer: the connection is fine
     d.shutdown()
 
@@ -220,7 +241,7 @@ def test_busy_beyond_the_budget_is_a_fault(plc):
 def test_failure_codes_are_device_faults_and_keep_the_connection(plc, code, name):
     state = {"fail": False}
     server = plc(lambda req: [exception_reply(req, code) if state["fail"] else good_reply(req)])
-    d, _ = device_for(server)
+    d, _ = device_for(server, *ANSWERED)
     d.activate()
     state["fail"] = True
     image = d.read()
@@ -231,7 +252,7 @@ def test_failure_codes_are_device_faults_and_keep_the_connection(plc, code, name
 
 def test_deactivate_writes_the_safe_state_with_the_magnet_as_it_was(plc):
     server = plc(lambda req: [good_reply(req)])
-    d, _ = device_for(server)
+    d, _ = device_for(server, *ANSWERED)
     d.activate()
     d.read()
     d.write(OUT)  # x moving, workpiece held
@@ -243,7 +264,7 @@ def test_deactivate_writes_the_safe_state_with_the_magnet_as_it_was(plc):
 
 def test_a_magnet_never_commanded_is_not_touched_at_deactivate(plc):
     server = plc(lambda req: [good_reply(req)])
-    d, p = device_for(server)
+    d, p = device_for(server, *ANSWERED)
     d.activate()
     d.deactivate()
     writes = coil_writes(server)
@@ -253,7 +274,7 @@ def test_a_magnet_never_commanded_is_not_touched_at_deactivate(plc):
 
 def test_safe_state_over_a_fresh_connection_when_the_old_one_is_gone(plc):
     server = plc(lambda req: [good_reply(req)])
-    d, _ = device_for(server)
+    d, _ = device_for(server, *ANSWERED)
     d.activate()
     d.write(OUT)
     d.client.close()  # the link dropped just before the stop
@@ -267,7 +288,7 @@ PIPELINED = "modbus.pipeline=true"
 
 def test_pipelined_reads_and_writes_keep_their_order_and_give_the_same_image(plc):
     server = plc(lambda req: [good_reply(req, registers={0: 1234, 1: 4321})])
-    d, _ = device_for(server, PIPELINED)
+    d, _ = device_for(server, *ANSWERED, PIPELINED)
     d.activate()
     server.requests.clear()
     image = d.read()
@@ -291,7 +312,7 @@ def test_an_exception_inside_a_pipeline_is_named_and_no_reply_is_left_behind(plc
                 else good_reply(req)]
 
     server = plc(script)
-    d, _ = device_for(server, PIPELINED)
+    d, _ = device_for(server, *ANSWERED, PIPELINED)
     d.activate()
     image = d.read()
     assert not image.ok and "FC4 address 0 count 2: exception 4" in image.fault
@@ -307,7 +328,7 @@ def test_busy_inside_a_pipeline_is_asked_again(plc):
                 good_reply(req)]
 
     server = plc(script)
-    d, _ = device_for(server, PIPELINED, "modbus.timeout_ms=5")
+    d, _ = device_for(server, *BUSY, PIPELINED)
     d.activate()  # the probe: 4 requests, FC4 among them busy (a proper answer)
     image = d.read()
     assert image.ok, image.fault

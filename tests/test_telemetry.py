@@ -2,6 +2,7 @@
 serves its queryables, takes commands into the inbox whatever their payload."""
 
 import json
+import threading
 import time
 
 import zenoh
@@ -30,15 +31,22 @@ def wait_until(predicate, timeout=5.0):
 
 def test_a_full_queue_drops_and_counts_without_waiting():
     t = telemetry(queue=4)
+    # a put that hangs: the publisher takes at most one sample however long the loop takes (a
+    # host stall lets its 100 ms idle wake-up come mid-loop and drain as the loop refills)
+    hung = threading.Event()
+    put = t._worker.handle
+    t._worker.handle = lambda item: (hung.wait(5.0), put(item))
     try:
         t0 = time.perf_counter()
         for k in range(100):  # no flush: only the publisher's 100 ms idle wake-up could drain
             t.publish("state", {"k": k})
-        assert time.perf_counter() - t0 < 0.05  # it never waited for the publisher
-        assert t.dropped + t._worker.pending + t.published == 100  # every sample accounted for
-        assert t.dropped >= 92  # at most one drain of 4 can have happened meanwhile
+        # it never waited for the publisher (a publish that waits for room waits 5 s)
+        assert time.perf_counter() - t0 < 1.0
+        assert t._worker.pending <= 4 and t.dropped >= 95  # 4 queued, 1 taken at most
     finally:
+        hung.set()
         t.close()
+    assert t.dropped + t.published == 100  # every sample accounted for
 
 
 def test_samples_arrive_with_sequence_numbers_and_commands_come_back():
@@ -49,7 +57,8 @@ def test_samples_arrive_with_sequence_numbers_and_commands_come_back():
     sub = c.declare_subscriber("hil/t1/event", lambda s: got.append(json.loads(
         s.payload.to_string())))
     try:
-        time.sleep(0.3)
+        # the subscriber has reached the session's router: the samples go to it
+        assert wait_until(lambda: t._publishers["event"].matching_status.matching)
         for k in range(5):
             t.publish("event", {"text": f"e{k}"})
         t.flush()
