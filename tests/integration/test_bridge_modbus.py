@@ -137,10 +137,12 @@ def test_the_process_at_a_2_ms_cycle_over_the_emulator(tmp_path):
     complete within the plant's bound; the journal's slot clock runs at 2 ms. How many slots a
     busy host makes the cycle skip is a figure of the summary, not asserted: on two cores
     beside two busy processes a quarter of the slots go and 25 overruns in a row (the
-    watchdog's 50 ms) come, so the watchdog is widened here; the run is this test's subject."""
+    watchdog's 50 ms) come, and a host stall of 90 ms inside a cycle comes near its 100 ms for
+    one cycle, so the watchdog is widened here; the run is this test's subject."""
     r = subprocess.run([*HIL, "run", "--set", "cycle.period_ms=2", "--set",
                         'lfd.demonstration="simulation"', "--set",
                         "cycle.max_consecutive_overruns=100000", "--set",
+                        "cycle.max_cycle_ms=1000", "--set",
                         "cycle.io_fault_after_ms=5000", "--no-plots", "--quiet", "--out",
                         str(tmp_path), "--timeout", "150"], capture_output=True, text=True,
                        timeout=200)
@@ -154,5 +156,7 @@ def test_the_process_at_a_2_ms_cycle_over_the_emulator(tmp_path):
     assert header["profile"]["cycle"]["period_ms"] == 2
     slots = [rec["slot"] for rec in records]
     assert slots == sorted(slots) and len(set(slots)) == len(slots)
+    # on schedule: the first and the last cycle may each start late by a host stall (up to
+    # 90 ms), far less than a slot clock at another period would be off over the run
     span_s = records[-1]["t"] - records[0]["t"]
-    assert span_s == pytest.approx((slots[-1] - slots[0]) * 0.002, rel=0.01)  # on schedule
+    assert span_s == pytest.approx((slots[-1] - slots[0]) * 0.002, abs=0.25)

@@ -1,5 +1,6 @@
 """The socketcand-protocol hub with python-can's socketcand client on every side."""
 
+import itertools
 import socket
 import threading
 import time
@@ -117,23 +118,26 @@ def test_the_test_bench_pushes_the_carriage_with_a_frame(hub):
             db.get_message_by_name("EMULATOR_PUSH")
         observer = bus(hub, "push")
         try:
-            def mean_y():
-                values = []
+            def y_positions():
+                """The Y transducer's positions as its frames come (bounded: 5 s)."""
                 deadline = time.monotonic() + 5
-                while len(values) < 10 and time.monotonic() < deadline:
+                while time.monotonic() < deadline:
                     m = observer.recv(timeout=0.1)
                     if m is not None and m.arbitration_id == y_frame.frame_id:
-                        values.append(y_frame.decode(m.data)["position"])
+                        yield y_frame.decode(m.data)["position"]
+
+            def mean_of_ten(positions):
+                values = list(itertools.islice(positions, 10))
                 assert len(values) == 10
                 return sum(values) / len(values)
 
-            before = mean_y()
+            before = mean_of_ten(y_positions())
             observer.send(can.Message(arbitration_id=push.frame_id, is_extended_id=False,
                                       data=push.encode({"push_x": 0.0, "push_y": 60.0})))
-            time.sleep(0.1)
-            while observer.recv(timeout=0) is not None:  # frames from before the push
-                pass
-            assert mean_y() - before == pytest.approx(60.0, abs=1.5)
+            # frames sent before the emulator took the push may come later (a host stall):
+            # skipped up to the first that shows it (half the push: far above the noise)
+            pushed = itertools.dropwhile(lambda y: y - before < 30.0, y_positions())
+            assert mean_of_ten(pushed) - before == pytest.approx(60.0, abs=1.5)
         finally:
             observer.shutdown()
     finally:

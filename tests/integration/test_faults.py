@@ -1,6 +1,8 @@
 """Faults with real processes: the emulator killed and restarted, the bridge killed, a broken
 transducer wire, Ctrl-C while the axes move."""
 
+import json
+import os
 import signal
 import time
 
@@ -67,7 +69,9 @@ def test_emulator_killed_and_restarted(tmp_path, procs):
     events.wait_event(r"imitation of", 30)
     time.sleep(1.0)
     killed_at = time.perf_counter()
-    emulator.stop()  # SIGKILL: no goodbye on the wire
+    os.killpg(emulator.popen.pid, signal.SIGKILL)  # no goodbye on the wire
+    killed_by = time.perf_counter()  # the kill came between the two (so may a host stall)
+    emulator.stop()  # reaped
     events.wait_event(r"^device fault", 5)
     events.wait_event(r"phase FAULT: fault: device", 5)
     time.sleep(1.0)
@@ -89,16 +93,21 @@ def test_emulator_killed_and_restarted(tmp_path, procs):
     after = [r for r in records if r["t"] >= killed_at]
     first_bad = next(r for r in after if not r["in"]["ok"])
     # reported in the first or second cycle that started after the kill
-    assert first_bad["slot"] - after[0]["slot"] <= 1
+    since_kill = next(r for r in records if r["t"] >= killed_by)
+    assert first_bad["slot"] - since_kill["slot"] <= 1
     device_events = [m for m in events.of("event") if m["text"].startswith("device fault")]
     # (an earlier transient fault, a timeout during a host stall, may come before it)
     kill_event = next(m for m in device_events if m["slot"] >= after[0]["slot"])
     assert kill_event["slot"] == first_bad["slot"]
-    # the schedule went on through the outage: a cycle per slot, gaps only where counted
+    # the schedule went on through the outage: a cycle per slot, gaps only where counted, and
+    # beyond 5 % of the slots only as many as the host's stalls skipped (10-90 ms: up to 9
+    # each; a reconnect that held the cycle would be the read stage's)
     back = next(r for r in after if r["in"]["ok"])
     outage = [r for r in after if first_bad["slot"] <= r["slot"] < back["slot"]]
     span = outage[-1]["slot"] - outage[0]["slot"] + 1
-    assert len(outage) >= 0.95 * span
+    stats = json.loads((tmp_path / "summary.json").read_text())["stats"]
+    assert span - len(outage) <= stats["skipped_slots"], stats
+    assert span - len(outage) <= 0.05 * span + stats["skipped_by_cause"].get("host", 0), stats
     assert span * P.cycle.period_s >= 1.0  # it lasted the second we waited and more
     # nothing moved from the fault until the resume
     resumed = next(r for r in records if "resume" in r["cmd"])

@@ -1,6 +1,7 @@
 """Telemetry into an existing Zenoh router (``hil router`` in its own process): every summary
 arrives before the bridge exits, and a router killed mid-run costs counted samples only."""
 
+import itertools
 import json
 import re
 import subprocess
@@ -8,6 +9,7 @@ import threading
 import time
 
 import zenoh
+from hil_tools.soak import OWN_CAUSES
 
 from hil.telemetry import listening_locators, session_config
 from integration.procs import HIL, MARGIN_S, RUN_S, Process, start_router
@@ -102,11 +104,19 @@ def test_a_router_killed_mid_run_costs_counted_samples_only(tmp_path):
             watcher.close()
     summary = json.loads((tmp_path / "summary.json").read_text())
     s = summary["stats"]
-    # the cycle kept its period: no more skipped slots than a host stall or two would cause
-    assert s["skipped_slots"] <= 0.01 * s["slots"] + 20, s
+    # the cycle kept its period: at most one host stall's worth of skipped slots (90 ms: 9)
+    # owed to the bridge's own work (where thread_time counts stolen time a stall looks like
+    # its stage's); all of them, the host's stalls included, loosely
+    own = sum(n for cause, n in s["skipped_by_cause"].items() if cause in OWN_CAUSES)
+    assert own <= 10, s
+    assert s["skipped_slots"] <= 0.1 * s["slots"] + 20, s
     lines = (tmp_path / "journal.jsonl").read_text().splitlines()
     records = [json.loads(x) for x in lines[1:-1]]
     assert [r["seq"] for r in records] == list(range(len(records)))  # complete
+    # and no cycle was held anywhere near the router's 2 s absence: the longest gap between
+    # the slots cycled is far above a host stall and far below the outage
+    slots = [r["slot"] for r in records]
+    assert max(b - a for a, b in itertools.pairwise(slots)) <= 50, s
     assert json.loads(lines[-1])["records"] == len(records)
     final = [line for line in bridge.lines if line.startswith("telemetry: ")][-1]
     published, dropped = map(int, re.search(r"(\d+) samples published, (\d+) dropped",

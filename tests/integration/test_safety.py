@@ -127,8 +127,10 @@ def test_kill_9_of_the_bridge_takes_its_emulator_along_and_the_journal_replays(t
     wait_until(lambda: not alive(pid), 10, "the emulator gone with its parent")
     lines = (tmp_path / "journal.jsonl").read_bytes().split(b"\n")
     records = [json.loads(x) for x in lines[1:] if x.endswith(b"}")]
-    # at most a few cycles lost: the journal is written record by record off the cycle
-    assert records[-1]["slot"] >= last_state - 5
+    # at most a few cycles lost: the journal is written record by record off the cycle (its
+    # writer may be a few cycles behind the telemetry's where the host starves it: 250 ms;
+    # that it writes each record unbuffered is test_journal's)
+    assert records[-1]["slot"] >= last_state - 25
     r = subprocess.run([*HIL, "replay", str(tmp_path / "journal.jsonl")], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
