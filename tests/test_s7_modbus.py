@@ -323,14 +323,19 @@ def test_an_exception_inside_a_pipeline_is_named_and_no_reply_is_left_behind(plc
 
 
 def test_busy_inside_a_pipeline_is_asked_again(plc):
+    state = {"busy": 0}
+
     def script(req):
-        return [exception_reply(req, 6) if req.function == 4 and req.index < 6 else
-                good_reply(req)]
+        if req.function == 4 and state["busy"]:
+            state["busy"] -= 1
+            return [exception_reply(req, 6)]
+        return [good_reply(req)]
 
     server = plc(script)
     d, _ = device_for(server, *BUSY, PIPELINED)
-    d.activate()  # the probe: 4 requests, FC4 among them busy (a proper answer)
+    d.activate()  # the probe asks one request at a time: not busy, so the retries below are
+    state["busy"] = 2  # the pipelined read's
     image = d.read()
     assert image.ok, image.fault
-    assert d.busy_retries >= 1
+    assert state["busy"] == 0 and d.busy_retries >= 1
     d.shutdown()
