@@ -111,14 +111,12 @@ class Decoder:
                 if bounds is not None:
                     self.checks.append((f.shift, f.mask, f.sign_bit, *bounds, f))
 
-    def check(self, data: bytes | bytearray, frame: int | None = None) -> str | None:
+    def check(self, data: bytes | bytearray) -> str | None:
         """None when every signal of the frame is in its range; else the first one that is
-        not, named. ``frame``: the data read as a little-endian integer, if the caller has
-        it already."""
+        not, named."""
         if not self.compiled:
             return self.decode(data)[1]
-        if frame is None:
-            frame = int.from_bytes(data, "little")
+        frame = int.from_bytes(data, "little")
         for shift, mask, sign, first, last, f in self.checks:
             v = ((frame >> shift & mask) ^ sign) - sign  # sign-extended
             if v < first or v > last:

@@ -335,3 +335,83 @@ def test_a_dbc_whose_transducer_lacks_a_signal_is_named_at_configure(tmp_path):
     device = CanDevice(can_config(p), dbc, p.axes)
     with pytest.raises(DeviceConfigurationError, match="Y_TRANSDUCER has no signal 'position'"):
         device.configure()
+
+
+def test_a_repeated_bad_frame_is_named_every_time(setup):
+    """A frame whose content equals the last good one is not checked again; a bad one never
+    becomes that content, so it is named each time it comes."""
+    _, device, node, db = setup
+    healthy(node, db)
+    assert device.read().ok
+    bad = can.Message(arbitration_id=0x181, is_extended_id=False,
+                      data=bytes.fromhex("0000000700000000"))
+    for _ in range(3):
+        node.send(bad)
+        assert "status 7 outside [0, 3]" in str(device.read().fault)
+    assert device.malformed == 3
+
+
+def _device_on(dbc, channel):
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
+                     ['can.interface="virtual"', f'can.channel="{channel}"'])
+    device = CanDevice(can_config(p), dbc, p.axes)
+    device.configure()
+    device.activate()
+    return device
+
+
+def test_a_counter_whose_range_leaves_out_values_is_checked_in_every_frame(tmp_path):
+    """Frames that differ only in their counter share their content; where the DBC's range of
+    the counter is narrower than its bits the counter is part of what is checked."""
+    text = (profile.PROFILE_DIR / "gantry.dbc").read_text()
+    narrowed = text.replace(' SG_ counter : 32|4@1+ (1,0) [0|15]',
+                            ' SG_ counter : 32|4@1+ (1,0) [0|9]', 1)
+    assert narrowed != text
+    dbc = tmp_path / "counter-0-9.dbc"
+    dbc.write_text(narrowed)
+    channel = f"test{next(_channels)}"
+    node = can.Bus(interface="virtual", channel=channel)
+    device = _device_on(dbc, channel)
+    db = cantools.database.load_file(str(dbc))
+    try:
+        healthy(node, db)
+        assert device.read().ok
+        x = db.get_message_by_name("X_TRANSDUCER")
+        same = x.encode({"position": 350.0, "status": 0, "counter": 9})
+        node.send(can.Message(arbitration_id=x.frame_id, is_extended_id=False, data=same))
+        assert device.read().ok
+        beyond = bytearray(same)
+        beyond[4] = (beyond[4] & 0xF0) | 12  # counter 12, all else as the good frame
+        node.send(can.Message(arbitration_id=x.frame_id, is_extended_id=False, data=beyond))
+        assert "X_TRANSDUCER: counter 12 outside [0, 9]" in str(device.read().fault)
+    finally:
+        device.shutdown()
+        node.shutdown()
+
+
+def test_frames_received_before_the_bus_fails_are_still_checked(setup):
+    _, device, node, db = setup
+    healthy(node, db)
+    assert device.read().ok
+    real = device.bus
+    before = device.frames
+    taken = []
+
+    class FailsAfterTwo:
+        """The device's bus, whose receive fails after two frames."""
+
+        def recv(self, timeout=None):
+            if len(taken) == 2:
+                raise can.CanError("adapter unplugged")
+            taken.append(real.recv(timeout))
+            return taken[-1]
+
+        def shutdown(self):
+            real.shutdown()
+
+    device.bus = FailsAfterTwo()
+    send(node, db, "X_TRANSDUCER", position=1.0)
+    node.send(can.Message(arbitration_id=0x181, is_extended_id=False, data=b"\x01"))
+    image = device.read()
+    assert "adapter unplugged" in str(image.fault)
+    assert device.frames == before + 1 and device.malformed == 1
