@@ -156,8 +156,8 @@ def describe_error_frame(msg: can.Message) -> str:
 
 
 Imager = Callable[[bytearray, int], None]
-"""Takes a message's newest frame into the image's values: its data, and its content (the data
-as a little-endian integer, the rolling counter's bits cleared)."""
+"""Takes a message's newest content into the image's values: a frame with it, and the content
+itself (see ``Received.content``)."""
 
 
 @dataclass(slots=True, eq=False)
@@ -168,22 +168,25 @@ class Received:
     counter: int | None = None
     """The last rolling counter (None before the first frame)."""
     content: int = NO_CONTENT
-    """The newest good frame without its counter: what the image is made of. The values are
-    scaled into the image only when this changes, and a frame with the same content is not
-    checked again (the checks see only the content)."""
+    """The newest good frame as a little-endian integer, a rolling counter's bits cleared
+    where its DBC range is all its values: what the image is made of. The values are scaled
+    into the image only when this changes, and a frame with the same content is not checked
+    again (the checks see only the content)."""
     data: bytearray = field(default_factory=bytearray)
-    """The newest good frame whose content changed (checked, not yet scaled)."""
+    """The first good frame with that content (checked; the same but for the counter as the
+    newest)."""
     seen: float = 0.0
-    """When the last good frame came."""
+    """When the last good frame came (or the bus was opened: each node's limit runs from
+    then)."""
 
 
-SEEN = operator.attrgetter("seen")
+seen_of = operator.attrgetter("seen")
 RxPlan = tuple[str, int, Decoder, list[tuple[int, int, int, int, int, Field]] | None, int, int,
                int, Received]
 """What a received id is checked against: message name, length, decoder, the decoder's raw
 range checks (None where cantools decodes), the rolling counter's shift and mask (mask 0: no
-counter, which then reads 0 in every frame and loses none), the mask of the bits other than
-the counter; and the message's receive state."""
+counter, which then reads 0 in every frame and loses none), the mask that makes a frame's
+content (``Received.content``); and the message's receive state."""
 
 
 class CanDevice(Device):
@@ -216,6 +219,12 @@ class CanDevice(Device):
             self.heartbeat = self.db.get_message_by_name("BRIDGE_HEARTBEAT")
         except KeyError as exc:
             raise DeviceConfigurationError(f"{self.dbc}: no message {exc}") from None
+        for m in self.rx.values():
+            mux = next((s.name for s in m.signals if s.is_multiplexer), None)
+            if mux is not None:
+                raise DeviceConfigurationError(
+                    f"{self.dbc}: {m.name} is multiplexed (by {mux}): the station's messages "
+                    f"carry every signal in every frame")
         self.status = self._status_values()
         for name in TRANSDUCERS:
             signals = {s.name for s in self.db.get_message_by_name(name).signals}
@@ -251,7 +260,7 @@ class CanDevice(Device):
         for m in self.rx.values():
             shift = mask = 0
             everything = (1 << 8 * m.length) - 1
-            content = everything
+            content_mask = everything
             decoder = self.decoders[m.name]
             for signal, f in zip(m.signals, decoder.fields, strict=True):
                 # rolling counters: little-endian, unsigned, unscaled; one whose DBC range
@@ -259,10 +268,10 @@ class CanDevice(Device):
                 if signal.name == "counter" and signal.byte_order == "little_endian":
                     shift, mask = signal.start, (1 << signal.length) - 1
                     if f.raw_range() is None:
-                        content = everything & ~(mask << shift)
+                        content_mask = everything & ~(mask << shift)
             self._rx_plan[m.frame_id] = (m.name, m.length, decoder,
                                          decoder.checks if decoder.compiled else None,
-                                         shift, mask, content, self.received[m.name])
+                                         shift, mask, content_mask, self.received[m.name])
 
     def _status_values(self) -> dict[str, int]:
         """The transducers' status numbers by name, from the DBC's ``VAL_`` table."""
@@ -356,7 +365,7 @@ class CanDevice(Device):
             self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
             return self._image([str(self.fault)])
         watched = self._watched
-        if watched and now - min(map(SEEN, watched)) > self._shortest_limit:
+        if watched and now - min(map(seen_of, watched)) > self._shortest_limit:
             for name, limit in self.limits.items():
                 age = now - self.received[name].seen
                 if age > limit:
@@ -374,9 +383,9 @@ class CanDevice(Device):
 
     def _drain(self, now: float) -> list[str]:
         """Take every frame that arrived, each checked; what is wrong with any, named. The
-        per-frame hot path: what it touches is held in locals, a frame whose content (all but
-        its counter) is that of the last good one is not checked again, and nothing is
-        formatted unless a frame is wrong (measured in ``hil bench can``)."""
+        per-frame hot path: what it touches is held in locals, a frame whose content
+        (``Received.content``) is that of the last good one is not checked again, and nothing
+        is formatted unless a frame is wrong (measured in ``hil bench can``)."""
         assert self.bus is not None
         recv = self.bus.recv
         plan, changed = self._rx_plan, self._changed
@@ -401,21 +410,21 @@ class CanDevice(Device):
                     self.malformed += 1
                     problems.append(self._malformed(msg, rx))
                     continue
-                name, _, decoder, checks, c_shift, c_mask, content, state = rx
+                name, _, decoder, checks, c_shift, c_mask, content_mask, state = rx
                 frame = from_bytes(data, "little")
                 value = frame >> c_shift & c_mask
                 last = state.counter
                 if last is not None:
                     lost += (value - last - 1) & c_mask
                 state.counter = value
-                frame &= content
-                if frame != state.content:  # the same content passed its checks already
+                content = frame & content_mask
+                if content != state.content:  # the same content passed its checks already
                     problem = None
                     if checks is None:
                         problem = decoder.check(data)
                     else:  # the decoder's raw range checks, inline
                         for shift, mask, sign, first, end, _ in checks:
-                            v = ((frame >> shift & mask) ^ sign) - sign
+                            v = ((content >> shift & mask) ^ sign) - sign
                             if v < first or v > end:
                                 problem = decoder.check(data)
                                 break
@@ -424,7 +433,7 @@ class CanDevice(Device):
                         problems.append(problem)
                         continue
                     state.data = data
-                    state.content = frame
+                    state.content = content
                     changed.add(name)
                 state.seen = now
                 good += 1
@@ -471,24 +480,24 @@ class CanDevice(Device):
             return to_word(raw if raw <= S7_OVERSHOOT_MAX else S7_OVERFLOW)
 
         if position is None or status is None:
-            def by_cantools(data: bytearray, frame: int) -> None:
+            def by_cantools(data: bytearray, content: int) -> None:
                 v = decoder.values(data)
                 self._words = {**self._words, key: word(v["status"], v["position"])}
             return by_cantools
         p_shift, p_mask, p_sign, p_scale, p_offset = position
         s_shift, s_mask, s_sign, s_scale, s_offset = status
 
-        def inline(data: bytearray, frame: int) -> None:
+        def inline(data: bytearray, content: int) -> None:
             # word() and to_word() written out: this runs in most cycles of a motion, after
             # the bus's receive has left the caches cold (two calls fewer: a call of this
             # 3.1 -> 2.3 us in ``hil bench can`` at 2000 frames/s)
-            s = (((frame >> s_shift & s_mask) ^ s_sign) - s_sign) * s_scale + s_offset
+            s = (((content >> s_shift & s_mask) ^ s_sign) - s_sign) * s_scale + s_offset
             if s == wire_break:
                 w = S7_OVERFLOW
             elif s == sensor_fault:
                 w = INVALID_WORD
             else:
-                raw = round(((((frame >> p_shift & p_mask) ^ p_sign) - p_sign) * p_scale
+                raw = round(((((content >> p_shift & p_mask) ^ p_sign) - p_sign) * p_scale
                              + p_offset) / length * S7_NOMINAL)
                 w = (raw if raw <= S7_OVERSHOOT_MAX else S7_OVERFLOW) & 0xFFFF
             self._words = {**self._words, key: w}
@@ -497,7 +506,7 @@ class CanDevice(Device):
     def _values_imager(self, message: str,
                        take: Callable[[dict[str, float]], None]) -> Imager:
         values = self.decoders[message].values
-        return lambda data, frame: take(values(data))
+        return lambda data, content: take(values(data))
 
     def _inputs(self, v: dict[str, float]) -> None:
         self._bits = {bit: bool(v.get(bit, 0)) for bit in INPUT_BITS}

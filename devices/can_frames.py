@@ -81,7 +81,8 @@ class Decoder:
     shifted, masked, sign-extended, scaled and range-checked. The same values as
     ``Message.decode(data, decode_choices=False)`` (tests/test_can_frames.py compares them on
     random frames of every message, and the range verdicts at each range's edges); messages
-    with a big-endian, float or multiplexed signal are decoded by cantools itself.
+    with a big-endian, float or multiplexed signal are decoded by cantools itself (the CAN
+    driver refuses multiplexed station messages).
 
     The range check works on raw values (``check``: only the signals whose DBC range is
     narrower than their bits, bounds precomputed), so a receiver checks every frame and scales
@@ -144,8 +145,8 @@ class Decoder:
             return self.values(data), self.check(data)
         values = decode(self.message, bytes(data))
         for f in self.fields:
-            v = values[f.name]
-            if v < f.low or v > f.high:
+            v = values.get(f.name)  # a multiplexed signal is absent from other pages
+            if v is not None and (v < f.low or v > f.high):
                 return values, self._outside(f, v)
         return values, None
 

@@ -20,7 +20,7 @@ from hil.s7_analog import S7_NOMINAL, Quality, decode
 
 class InputImage(NamedTuple):
     """What the device read this cycle. ``ok`` False means the values are stale or missing.
-    A named tuple: made in most cycles, in half the time of a frozen dataclass (0.3 us)."""
+    A named tuple: made in most cycles, in 0.3 us where a frozen dataclass took 0.65 us."""
 
     bits: dict[str, bool]
     words: dict[str, int]

@@ -390,11 +390,13 @@ def test_a_counter_whose_range_leaves_out_values_is_checked_in_every_frame(tmp_p
 
 
 def test_frames_received_before_the_bus_fails_are_still_checked(setup):
+    """A receive that fails mid-drain: the frames taken before it are counted, checked and
+    scaled once the bus is back, and the failure is named."""
     _, device, node, db = setup
     healthy(node, db)
     assert device.read().ok
     real = device.bus
-    before = device.frames
+    before, lost_before = device.frames, device.lost_frames
     taken = []
 
     class FailsAfterTwo:
@@ -410,8 +412,39 @@ def test_frames_received_before_the_bus_fails_are_still_checked(setup):
             real.shutdown()
 
     device.bus = FailsAfterTwo()
-    send(node, db, "X_TRANSDUCER", position=1.0)
+    send(node, db, "X_TRANSDUCER", position=1.0, counter=1)  # the next after healthy()'s 0
     node.send(can.Message(arbitration_id=0x181, is_extended_id=False, data=b"\x01"))
     image = device.read()
     assert "adapter unplugged" in str(image.fault)
     assert device.frames == before + 1 and device.malformed == 1
+    assert device.lost_frames == lost_before
+    device._refresh()  # what the next good read does first
+    assert device._image([]).words["x_position"] == round(1.0 / 700 * S7_NOMINAL)
+
+
+def test_frames_that_differ_only_in_their_counter_give_the_same_image(setup):
+    _, device, node, db = setup
+    healthy(node, db)
+    first = device.read()
+    for counter in (1, 2):
+        send(node, db, "X_TRANSDUCER", position=350.0, counter=counter)
+        assert device.read() is first  # nothing scaled again, no new image
+    send(node, db, "X_TRANSDUCER", position=351.0, counter=3)
+    assert device.read().words["x_position"] == round(351.0 / 700 * S7_NOMINAL)
+
+
+def test_a_multiplexed_station_message_is_refused_at_configure(tmp_path):
+    from hil.device import DeviceConfigurationError
+
+    text = (profile.PROFILE_DIR / "gantry.dbc").read_text()
+    muxed = text.replace(' SG_ joystick_x_plus : 0|1@1+', ' SG_ page M : 20|4@1+ (1,0) [0|15] "" '
+                         'BRIDGE\n SG_ joystick_x_plus m0 : 0|1@1+', 1)
+    assert muxed != text
+    dbc = tmp_path / "muxed.dbc"
+    dbc.write_text(muxed)
+    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
+                     ['can.interface="virtual"', 'can.channel="unused"'])
+    device = CanDevice(can_config(p), dbc, p.axes)
+    with pytest.raises(DeviceConfigurationError,
+                       match=r"muxed.dbc: STATION_INPUTS is multiplexed \(by page\)"):
+        device.configure()
