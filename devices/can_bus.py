@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import operator
+import math
 import socket
 import struct
 import threading
@@ -180,7 +180,6 @@ class Received:
     then)."""
 
 
-seen_of = operator.attrgetter("seen")
 RxPlan = tuple[str, int, Decoder, list[tuple[int, int, int, int, int, Field]] | None, int, int,
                int, Received]
 """What a received id is checked against: message name, length, decoder, the decoder's raw
@@ -237,8 +236,12 @@ class CanDevice(Device):
                        for m in self.rx.values() if m.name not in TEST_BENCH}
         self.decoders = {m.name: Decoder(m) for m in self.rx.values()}
         self.received = {name: Received() for name in NODE_NAMES}
-        self._watched = [self.received[name] for name in self.limits]
-        """The received state of the nodes whose silence is a fault."""
+        self._watched = [(self.received[name], limit) for name, limit in self.limits.items()]
+        """The received state of each node whose silence is a fault, with its limit."""
+        self._silent_from = 0.0
+        """The earliest time a watched node can be silent too long (its last frame plus its
+        limit): frames only move it later, so it is found again only once it has passed
+        (every few cycles, not every cycle)."""
         self._changed: set[str] = set()
         """The messages whose content changed since ``_refresh`` last scaled them."""
         self._last_image: InputImage | None = None
@@ -248,7 +251,6 @@ class CanDevice(Device):
         self._data = {"valve_timed_out": 0}
         self.feedback: dict[str, float] | None = None
         """What the valve terminal last reported it drives."""
-        self._shortest_limit = min(self.limits.values(), default=0.0)
         self._imagers: dict[str, Imager] = {
             **{m: self._transducer_imager(m, axis) for m, axis in TRANSDUCERS.items()},
             "STATION_INPUTS": self._values_imager("STATION_INPUTS", self._inputs),
@@ -364,8 +366,10 @@ class CanDevice(Device):
         except (can.CanError, OSError) as exc:
             self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
             return self._image([str(self.fault)])
-        watched = self._watched
-        if watched and now - min(map(seen_of, watched)) > self._shortest_limit:
+        if now > self._silent_from:
+            self._silent_from = min((state.seen + limit for state, limit in self._watched),
+                                    default=math.inf)
+        if now > self._silent_from:
             for name, limit in self.limits.items():
                 age = now - self.received[name].seen
                 if age > limit:

@@ -130,6 +130,32 @@ def test_a_silent_node_is_named(setup):
     assert "x transducer silent for" in image.fault and "limit 50 ms" in image.fault
 
 
+def test_a_silent_node_is_named_in_the_first_read_past_its_limit(setup):
+    """Silence is looked for only once the earliest limit has passed; each read that starts
+    past the x transducer's last frame plus its limit names it, none that ends before does."""
+    p, device, node, db = setup
+    limit = can_config(p).stale_s
+    healthy(node, db)
+    assert device.read().ok
+    x_seen = device.received["X_TRANSDUCER"].seen
+    named_before = named_after = 0
+    end = time.monotonic() + 6 * limit
+    while time.monotonic() < end:  # bounded by the time
+        send(node, db, "Y_TRANSDUCER", position=1.0)
+        send(node, db, "STATION_INPUTS", air_ok=1)
+        send(node, db, "VALVE_FEEDBACK")
+        started = time.monotonic()
+        fault = str(device.read().fault)
+        ended = time.monotonic()
+        if started - x_seen > limit:
+            named_after += "x transducer silent" in fault
+            assert "x transducer silent" in fault, started - x_seen
+        elif ended - x_seen < limit:
+            named_before += "x transducer silent" in fault
+        time.sleep(limit / 10)
+    assert named_before == 0 and named_after > 0
+
+
 def test_valve_terminal_timeout_and_error_frames(setup):
     _p, device, node, db = setup
     healthy(node, db, timed_out=1)
