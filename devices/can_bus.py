@@ -8,9 +8,9 @@ checks every frame: its length, its rolling counter and each signal against its 
 the raw bits with bounds precomputed from cantools' database (``can_frames.Decoder``). Only the
 newest good frame of each message is scaled, and only when it changed (counter aside), into
 the image; ``write`` sends the valve command and the heartbeat. Measured (``hil bench can``,
-six runs): at the station's 350 frames/s the receive costs 0.94-0.97x what a bare python-can
-client decoding each frame with cantools costs, at 2000 frames/s 0.78-0.82x, and 1.38-1.44x a
-bare python-can bus that decodes nothing.
+seven runs): at the station's 350 frames/s the receive costs 0.86-0.92x what a bare python-can
+client decoding each frame with cantools costs, at 2000 frames/s 0.75-0.83x, and 1.35-1.52x
+(median 1.45) a bare python-can bus that decodes nothing.
 
 What the driver reports as a device fault (the image comes back with ``ok`` False, so the
 program holds the valves safe; see ``hil.lfd`` for when a fault stops the process):
