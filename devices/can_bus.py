@@ -236,8 +236,9 @@ class CanDevice(Device):
                        for m in self.rx.values() if m.name not in TEST_BENCH}
         self.decoders = {m.name: Decoder(m) for m in self.rx.values()}
         self.received = {name: Received() for name in NODE_NAMES}
-        self._watched = [(self.received[name], limit) for name, limit in self.limits.items()]
-        """The received state of each node whose silence is a fault, with its limit."""
+        self._watched = [(name, self.received[name], limit)
+                         for name, limit in self.limits.items()]
+        """Each node whose silence is a fault: its name, its receive state, its limit."""
         self._silent_from = 0.0
         """The earliest time a watched node can be silent too long (its last frame plus its
         limit): frames only move it later, so it is found again only once it has passed
@@ -367,11 +368,11 @@ class CanDevice(Device):
             self._lost(f"{self.config.interface} bus {self.config.channel} failed: {exc}", now)
             return self._image([str(self.fault)])
         if now > self._silent_from:
-            self._silent_from = min((state.seen + limit for state, limit in self._watched),
+            self._silent_from = min((state.seen + limit for _, state, limit in self._watched),
                                     default=math.inf)
         if now > self._silent_from:
-            for name, limit in self.limits.items():
-                age = now - self.received[name].seen
+            for name, state, limit in self._watched:
+                age = now - state.seen
                 if age > limit:
                     problems.append(f"{NODE_NAMES[name]} silent for {age * 1000:.0f} ms "
                                     f"(limit {limit * 1000:g} ms)")
@@ -492,19 +493,9 @@ class CanDevice(Device):
         s_shift, s_mask, s_sign, s_scale, s_offset = status
 
         def inline(data: bytearray, content: int) -> None:
-            # word() and to_word() written out: this runs in most cycles of a motion, after
-            # the bus's receive has left the caches cold (two calls fewer: a call of this
-            # 3.1 -> 2.3 us in ``hil bench can`` at 2000 frames/s)
             s = (((content >> s_shift & s_mask) ^ s_sign) - s_sign) * s_scale + s_offset
-            if s == wire_break:
-                w = S7_OVERFLOW
-            elif s == sensor_fault:
-                w = INVALID_WORD
-            else:
-                raw = round(((((content >> p_shift & p_mask) ^ p_sign) - p_sign) * p_scale
-                             + p_offset) / length * S7_NOMINAL)
-                w = (raw if raw <= S7_OVERSHOOT_MAX else S7_OVERFLOW) & 0xFFFF
-            self._words = {**self._words, key: w}
+            mm = (((content >> p_shift & p_mask) ^ p_sign) - p_sign) * p_scale + p_offset
+            self._words = {**self._words, key: word(s, mm)}
         return inline
 
     def _values_imager(self, message: str,

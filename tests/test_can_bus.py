@@ -1,5 +1,6 @@
 """The CAN driver on python-can's virtual bus: decoding, filters, every kind of bad frame."""
 
+import contextlib
 import itertools
 import statistics
 import time
@@ -17,19 +18,29 @@ from hil.s7_analog import S7_NOMINAL, to_signed
 _channels = itertools.count()
 
 
-@pytest.fixture
-def setup():
+@contextlib.contextmanager
+def station_on(dbc=None):
+    """(profile, the driver active on a virtual bus of its own, a node on that bus, the DBC
+    the driver reads: the profile's or ``dbc``)."""
     channel = f"test{next(_channels)}"
     p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
                      ['can.interface="virtual"', f'can.channel="{channel}"'])
+    dbc = dbc or p.file(can_config(p).dbc)
     node = can.Bus(interface="virtual", channel=channel)
-    device = CanDevice(can_config(p), p.file(can_config(p).dbc), p.axes)
-    device.configure()
-    device.activate()
-    db = cantools.database.load_file(str(p.file(can_config(p).dbc)))
-    yield p, device, node, db
-    device.shutdown()
-    node.shutdown()
+    device = CanDevice(can_config(p), dbc, p.axes)
+    try:
+        device.configure()
+        device.activate()
+        yield p, device, node, cantools.database.load_file(str(dbc))
+    finally:
+        device.shutdown()
+        node.shutdown()
+
+
+@pytest.fixture
+def setup():
+    with station_on() as station:
+        yield station
 
 
 def send(node, db, name, **values):
@@ -322,15 +333,7 @@ def test_a_big_endian_transducer_is_decoded_by_cantools(tmp_path):
                          " SG_ status : 31|8@0+ (1,0) [0|3] \"\" BRIDGE\n SG_ counter : 32|4", 1))
     dbc = tmp_path / "motorola.dbc"
     dbc.write_text(text)
-    channel = f"test{next(_channels)}"
-    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
-                     ['can.interface="virtual"', f'can.channel="{channel}"'])
-    node = can.Bus(interface="virtual", channel=channel)
-    device = CanDevice(can_config(p), dbc, p.axes)
-    device.configure()
-    device.activate()
-    db = cantools.database.load_file(str(dbc))
-    try:
+    with station_on(dbc) as (_p, device, node, db):
         assert not device.decoders["X_TRANSDUCER"].compiled
         assert device.decoders["Y_TRANSDUCER"].compiled
         assert db.get_message_by_name("X_TRANSDUCER").encode(
@@ -345,9 +348,6 @@ def test_a_big_endian_transducer_is_decoded_by_cantools(tmp_path):
                               data=(100000).to_bytes(3, "big") + bytes(5)))
         assert "frame 0x181 X_TRANSDUCER: position 1000 outside [-50, 800]" in str(
             device.read().fault)
-    finally:
-        device.shutdown()
-        node.shutdown()
 
 
 def test_a_dbc_whose_transducer_lacks_a_signal_is_named_at_configure(tmp_path):
@@ -377,15 +377,6 @@ def test_a_repeated_bad_frame_is_named_every_time(setup):
     assert device.malformed == 3
 
 
-def _device_on(dbc, channel):
-    p = profile.load(profile.PROFILE_DIR / "gantry-can-emulated.toml",
-                     ['can.interface="virtual"', f'can.channel="{channel}"'])
-    device = CanDevice(can_config(p), dbc, p.axes)
-    device.configure()
-    device.activate()
-    return device
-
-
 def test_a_counter_whose_range_leaves_out_values_is_checked_in_every_frame(tmp_path):
     """Frames that differ only in their counter share their content; where the DBC's range of
     the counter is narrower than its bits the counter is part of what is checked."""
@@ -395,11 +386,7 @@ def test_a_counter_whose_range_leaves_out_values_is_checked_in_every_frame(tmp_p
     assert narrowed != text
     dbc = tmp_path / "counter-0-9.dbc"
     dbc.write_text(narrowed)
-    channel = f"test{next(_channels)}"
-    node = can.Bus(interface="virtual", channel=channel)
-    device = _device_on(dbc, channel)
-    db = cantools.database.load_file(str(dbc))
-    try:
+    with station_on(dbc) as (_p, device, node, db):
         healthy(node, db)
         assert device.read().ok
         x = db.get_message_by_name("X_TRANSDUCER")
@@ -410,9 +397,6 @@ def test_a_counter_whose_range_leaves_out_values_is_checked_in_every_frame(tmp_p
         beyond[4] = (beyond[4] & 0xF0) | 12  # counter 12, all else as the good frame
         node.send(can.Message(arbitration_id=x.frame_id, is_extended_id=False, data=beyond))
         assert "X_TRANSDUCER: counter 12 outside [0, 9]" in str(device.read().fault)
-    finally:
-        device.shutdown()
-        node.shutdown()
 
 
 def test_frames_received_before_the_bus_fails_are_still_checked(setup):
