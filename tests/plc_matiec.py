@@ -62,6 +62,11 @@ def compile_st(tools: Toolchain, st: str, harness: str, folder: Path, real: bool
                        capture_output=True, text=True, timeout=120)
     # iec2c can also die of a signal on some input: any non-zero status is a failure
     assert r.returncode == 0, f"iec2c exit {r.returncode}:\n{r.stderr}{r.stdout}"
+    located = folder / "LOCATED_VARIABLES.h"
+    if located.exists():  # MatIEC 6bb2c33 leaves a structured global's name after the last
+        # line (no newline: not C); an IEC runtime's glue reads only the __LOCATED_VAR lines
+        lines = located.read_text().splitlines()
+        located.write_text("".join(f"{x}\n" for x in lines if x.startswith("__LOCATED_VAR(")))
     (folder / "harness.c").write_text(harness)
     library = folder / "libplc.so"
     r = subprocess.run([tools.cc, "-std=gnu99", "-O2", "-ffp-contract=off", "-fno-fast-math",
@@ -309,3 +314,90 @@ class CompiledImitation:
     def scan(self, advance: bool, restart: bool) -> tuple[int, tuple[float, float], bool]:
         index = self.lib.imitate_scan(advance, restart, self.xy, ctypes.byref(self.last))
         return index, (self.xy[0], self.xy[1]), bool(self.last.value)
+
+
+def bridge_configuration(files: dict[str, str]) -> str:
+    """BRIDGE_MAIN as ``hil export plc`` writes it, with BRIDGE_DB's type and BRIDGE_IO, in a
+    CONFIGURATION that holds BRIDGE_DB as its global (MatIEC takes a VAR_GLOBAL only there) and
+    runs the program in a task of one scan a call."""
+    db = files["BRIDGE_DB"]
+    typ = db[db.index("TYPE "):db.index("END_TYPE") + len("END_TYPE")]
+    return f"""{typ}
+{files["BRIDGE_IO"]}
+{files["BRIDGE_MAIN"]}
+CONFIGURATION CFG
+  VAR_GLOBAL
+    BRIDGE_DB : BRIDGE_DB_T;
+  END_VAR
+  RESOURCE RES ON PLC
+    TASK main(INTERVAL := T#1ms, PRIORITY := 0);
+    PROGRAM inst0 WITH main : BRIDGE_MAIN;
+  END_RESOURCE
+END_CONFIGURATION
+"""
+
+
+LOCATED = """#include "iec_std_lib.h"
+TIME __CURRENT_TIME;
+BOOL __DEBUG;
+/* the process image: one BOOL of storage for each located bit iec2c lists, and a table of
+   them by address (what an IEC runtime's I/O layer does) */
+#define __LOCATED_VAR(type, name, area, size, byte, bit) type name##_v; type *name = &name##_v;
+#include "LOCATED_VARIABLES.h"
+#undef __LOCATED_VAR
+#define AREA_I 'I'
+#define AREA_Q 'Q'
+struct located { char area; int byte; int bit; BOOL *p; };
+#define __LOCATED_VAR(type, name, area, size, byte, bit) {AREA_##area, byte, bit, &name##_v},
+static struct located table[] = {
+#include "LOCATED_VARIABLES.h"
+};
+#undef __LOCATED_VAR
+extern void *__GET_GLOBAL_BRIDGE_DB(void);
+void config_init__(void);
+void config_run__(unsigned long tick);
+static unsigned long tick;
+int located_count(void) { return sizeof table / sizeof table[0]; }
+int located_address(int i) { return table[i].area << 16 | table[i].byte << 3 | table[i].bit; }
+int located_get(int i) { return *table[i].p; }
+void located_set(int i, int v) { *table[i].p = v; }
+void *bridge_db(void) { return __GET_GLOBAL_BRIDGE_DB(); }
+void main_init(void) {
+  int i;
+  for (i = 0; i < located_count(); i++) *table[i].p = 0;
+  tick = 0; config_init__();
+}
+void main_scan(void) { config_run__(tick++); }
+"""
+C_TYPES = {"BOOL": ctypes.c_uint8, "BYTE": ctypes.c_uint8, "WORD": ctypes.c_uint16,
+           "INT": ctypes.c_int16}
+"""MatIEC's C types of the elementary types (iec_types.h)."""
+
+
+class CompiledMain:
+    """The compiled BRIDGE_MAIN: its located bits by area and bit (byte * 8 + bit), and
+    BRIDGE_DB as a ctypes structure of the members the export declared, in their order (what
+    MatIEC's struct is). One per library: the configuration's state is the library's."""
+
+    def __init__(self, lib: ctypes.CDLL, members: list[tuple[str, str]]) -> None:
+        self.lib = lib
+        lib.bridge_db.restype = ctypes.c_void_p
+        lib.main_init()
+
+        class Db(ctypes.Structure):
+            _fields_ = [(name.upper(), C_TYPES[kind]) for name, kind in members]
+
+        self.db = Db.from_address(lib.bridge_db())
+        self.located = {}
+        for i in range(lib.located_count()):
+            a = lib.located_address(i)
+            self.located[(chr(a >> 16), a & 0xFFFF)] = i
+
+    def __getitem__(self, address: tuple[str, int]) -> bool:
+        return bool(self.lib.located_get(self.located[address]))
+
+    def __setitem__(self, address: tuple[str, int], value: bool) -> None:
+        self.lib.located_set(self.located[address], int(value))
+
+    def scan(self) -> None:
+        self.lib.main_scan()

@@ -235,8 +235,8 @@ def test_bridge_io_counts_the_profiles_scans_and_forces_the_profiles_coils(tmp_p
         "x_extend", "x_retract", "y_extend", "y_retract", "z_down"]  # not the magnet
     assert ("Tripped", "BOOL", "TRUE") in d["OutputDeclarations"]  # safe from the start
     main = (tmp_path / "BRIDGE_MAIN.st").read_text()
-    assert "z_down := %QX1.4" in main and "x_extend := %QX0.0" in main
-    assert "AirOk := %IX1.7" in main
+    assert "z_down AT %QX1.4 : BOOL" in main and "x_extend AT %QX0.0 : BOOL" in main
+    assert "air_ok AT %IX1.7 : BOOL" in main and "AirOk := air_ok" in main
 
 
 def test_the_scl_server_listens_on_the_profiles_port_for_the_bridge_alone(tmp_path):
@@ -321,7 +321,7 @@ def test_a_can_station_gets_the_blocks_without_bridge_io(tmp_path):
     r = hil("export", "plc", "--profile", "gantry-can-emulated", "--out", str(tmp_path))
     assert r.returncode == 0, r.stderr
     assert sorted(p.stem for p in tmp_path.glob("*.st")) == ["IPANC_BLK", "IPANNET"]
-    assert "BRIDGE_IO not written" in r.stdout and "has no [io]" in r.stdout
+    assert "BRIDGE_IO not written" in r.stdout and "has neither [io]" in r.stdout
 
 
 def test_generating_needs_no_parser(tmp_path):
@@ -340,3 +340,127 @@ def test_the_real_plc_template_asks_for_no_hand_written_watchdog():
     text = "\n".join(header)
     assert "hil export plc" in text and "The PLC side" in text
     assert "must implement" not in text and "force Q0.0" not in text
+
+
+# --- the S7 communication layout ([tags]) ---------------------------------------------------
+
+S7COMM = "gantry-s7comm-emulated"
+
+
+@pytest.fixture(scope="module")
+def exported_s7(tmp_path_factory):
+    root = tmp_path_factory.mktemp("s7")
+    for dialect in ("iec", "scl"):
+        r = hil("export", "plc", "--profile", S7COMM, "--dialect", dialect, "--out",
+                str(root / dialect), *(("--plcopen", str(root / "s7.xml")) if dialect == "iec"
+                                        else ()))
+        assert r.returncode == 0, r.stderr
+        assert "not written" not in r.stdout
+    return root
+
+
+def test_the_s7comm_files_parse_in_both_dialects_and_say_the_same(exported_s7):
+    root = exported_s7
+    assert sorted(p.stem for p in (root / "iec").glob("*.st")) == sorted(IEC_FILES)
+    assert sorted(p.stem for p in (root / "scl").glob("*.scl")) == sorted(SCL_FILES)
+    for name in ("BRIDGE_DB", "BRIDGE_IO", "BRIDGE_MAIN"):
+        parsed(root / "iec" / f"{name}.st")
+    for name in ("BRIDGE_DB", "BRIDGE_IO", "BRIDGE_CYCLE"):
+        normal = root / "scl" / f"{name}.normal.st"
+        normal.write_text(scl_as_iec((root / "scl" / f"{name}.scl").read_text()))
+        parsed(normal)
+    scl = scl_as_iec((root / "scl" / "BRIDGE_IO.scl").read_text()).replace("SCL dialect",
+                                                                          "IEC dialect")
+    assert scl == (root / "iec" / "BRIDGE_IO.st").read_text()
+    schema = etree.XMLSchema(etree.parse(str(DATA / "plcopen" / "tc6_xml_v201.xsd")))
+    document = etree.parse(str(root / "s7.xml"))
+    assert schema.validate(document), schema.error_log.last_error
+    ns = {"p": "http://www.plcopen.org/xml/tc6_0201"}
+    located = {v.get("name"): v.get("address") for v in document.iterfind(
+        ".//p:pou[@name='BRIDGE_MAIN']/p:interface/p:localVars/p:variable", ns)
+        if v.get("address")}
+    doc = tomllib.loads((SHIPPED / f"{S7COMM}.toml").read_text())["tags"]
+    expected = {n: t.split(":")[0].replace("%Q", "%QX") for n, t in doc["outputs"].items()}
+    assert located == {"air_ok": doc["inputs"]["air_ok"].split(":")[0].replace("%I", "%IX"),
+                       **expected}
+
+
+def test_the_s7comm_program_copies_each_command_bit_to_its_output(exported_s7):
+    """The outputs of [tags.outputs], each from its command bit of [tags.data], after the
+    watchdog; no MB_SERVER and no connection (the CPU's own server takes PUT/GET)."""
+    doc = tomllib.loads((SHIPPED / f"{S7COMM}.toml").read_text())["tags"]
+    cycle = (exported_s7 / "scl" / "BRIDGE_CYCLE.scl").read_text()
+    copies = re.findall(r'^  (%Q\d+\.\d) := "BRIDGE_DB"\.(\w+);$', cycle, re.MULTILINE)
+    assert sorted(copies) == sorted((t.split(":")[0], n) for n, t in doc["outputs"].items())
+    assert cycle.index("#bridge(") < cycle.index("%Q")  # the watchdog first
+    assert "MB_SERVER" not in cycle and "TCON" not in (
+        exported_s7 / "scl" / "BRIDGE_DB.scl").read_text()
+    main = (exported_s7 / "iec" / "BRIDGE_MAIN.st").read_text()
+    for name in ("x_extend", "magnet"):
+        assert f"  {name} := BRIDGE_DB.{name};" in main
+
+
+def db_members(text: str) -> list[tuple[str, str, str]]:
+    return re.findall(r"^    (\w+) : (\w+) := [^;]+;  \(\* (\S+) \*\)", text, re.MULTILINE)
+
+
+def test_the_s7comm_data_block_puts_each_tag_at_its_address(exported_s7):
+    """By TIA Portal's rules for a standard-access block (BOOLs pack into a byte, a WORD or an
+    INT starts at an even byte), the shipped layout needs no spare: each member in the
+    profile's order of addresses, with its type."""
+    doc = tomllib.loads((SHIPPED / f"{S7COMM}.toml").read_text())["tags"]["data"]
+    members = db_members((exported_s7 / "iec" / "BRIDGE_DB.st").read_text())
+    expected = [(n, t.split(":")[1], t.split(":")[0]) for n, t in doc.items()]
+    assert members == sorted(expected, key=lambda m: _offset(m[2]))
+    text = (exported_s7 / "scl" / "BRIDGE_DB.scl").read_text()
+    assert "S7_Optimized_Access := 'FALSE'" in text and "number 1" in text
+
+
+def _offset(address: str) -> float:
+    at = re.search(r"DB[XW](\d+)(?:\.(\d))?", address)
+    assert at is not None
+    return int(at[1]) + int(at[2] or 0) / 8
+
+
+def test_gaps_in_the_data_block_are_spares_where_tia_portal_puts_them(tmp_path):
+    """Worked by hand: exceptions moved from DBW20 to DBW28 leaves DBW20 free between requests
+    (DBW18) and push_x (DBW22), and DBW26 after push_y (DBW24): a spare WORD each; the magnet's
+    bit moved to DBX5.2 leaves bits 4.5 to 5.1 free: five spare BOOLs before it, and the rest
+    of byte 5 after it needs none (status, a WORD, starts at byte 6 by itself)."""
+    r = hil("export", "plc", "--profile", S7COMM, "--out", str(tmp_path), "--set",
+            'tags.data.exceptions="%DB1.DBW28:WORD"', "--set",
+            'tags.data.magnet="%DB1.DBX5.2:BOOL"')
+    assert r.returncode == 0, r.stderr
+    members = db_members((tmp_path / "BRIDGE_DB.st").read_text())
+    names = [m[0] for m in members]
+    bits = names[names.index("z_down"):names.index("status")]
+    assert bits == ["z_down", "spare_4_5", "spare_4_6", "spare_4_7", "spare_5_0", "spare_5_1",
+                    "magnet"]
+    assert names[names.index("requests"):] == ["requests", "spare_20", "push_x", "push_y",
+                                               "spare_26", "exceptions"]
+    spares = {m[0]: m[1] for m in members if m[2] == "spare"}
+    assert spares["spare_20"] == spares["spare_26"] == "WORD" and spares["spare_5_0"] == "BOOL"
+
+
+@pytest.mark.parametrize("override, message", [
+    ('tags.data.requests="%DB1.DBW29:WORD"',
+     "key tags.data: requests = %DB1.DBW29: no member of a standard-access block is there (a "
+     "word at an odd byte)"),
+    ('tags.outputs.magnet="%QW2:WORD"', "key tags.outputs.magnet: %QW2 is not a bit"),
+])
+def test_a_tag_the_plc_program_cannot_hold_is_one_line(tmp_path, override, message):
+    r = hil("export", "plc", "--profile", S7COMM, "--out", str(tmp_path / "plc"), "--set",
+            override)
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert not (tmp_path / "plc").exists()
+
+
+def test_the_s7comm_template_points_to_the_generated_block(tmp_path):
+    header = "\n".join(line for line in (SHIPPED / "s7-1500-s7comm-template.toml").read_text()
+                       .splitlines() if line.startswith("#"))
+    assert "hil export plc" in header and "NOT YET GENERATED" not in header
+    r = hil("export", "plc", "--profile", "s7-1500-s7comm-template", "--dialect", "scl",
+            "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "number 10" in (tmp_path / "BRIDGE_DB.scl").read_text()

@@ -18,17 +18,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import decimals, eq8, printed_table
+from hil_tools.emulators.s7comm import S7CommEmulator
 from hil_tools.station.plc import Station
 from plc_matiec import (
     BRIDGE,
     HEADER,
     IMITATE,
     IPANC,
+    LOCATED,
     CompiledBlock,
     CompiledBridge,
     CompiledImitation,
+    CompiledMain,
     CompiledNet,
     Float32Block,
+    bridge_configuration,
     compile_st,
     imitate_configuration,
     ipannet_harness,
@@ -42,8 +46,9 @@ from hil.config import profile as profile_mod
 from hil.ipan.block import IpancBlock
 from hil.ipan.network import Cascade
 from hil.plc.imitate import Learned
-from hil.plc.st import Writer
+from hil.plc.st import Struct, Writer
 from hil.station.contract import FORCED_OFF, MAGNET
+from hil.station.s7_tags import parse
 
 PROFILE = profile_mod.load()
 TOLERANCE = 100 * PROFILE.lfd.learned_tolerance  # the block's signal tolerance, 0..100
@@ -318,6 +323,111 @@ def test_bridge_io_drops_the_valves_watchdog_ms_of_scans_after_the_last_change(l
     assert all(s == (True, [False] * 5, 7, 1) for s in seen[50 + scans:])
 
 
+# --- BRIDGE_MAIN over S7 communication beside the S7 communication emulator ----------------
+
+S7COMM = profile_mod.load("gantry-s7comm-emulated.toml")
+S7_DATA = {n: parse(t) for n, t in S7COMM.document["tags"]["data"].items()}
+S7_OUT = {n: parse(t) for n, t in S7COMM.document["tags"]["outputs"].items()}
+S7_AIR = parse(S7COMM.document["tags"]["inputs"]["air_ok"])
+
+
+@pytest.fixture(scope="module")
+def s7_program(tmp_path_factory):
+    """The export of the S7 communication profile (IEC), BRIDGE_MAIN compiled in a
+    configuration, with BRIDGE_DB's members as the export declared them."""
+    sources = plc.sources(S7COMM, plc.Options("iec"))
+    files = {s.name: Writer("iec").source(s) for s in sources}
+    (db_type,) = [u for s in sources if s.name == "BRIDGE_DB" for u in s.units
+                  if isinstance(u, Struct)]
+    lib = compile_st(toolchain(), bridge_configuration(files), LOCATED,
+                     tmp_path_factory.mktemp("s7main"), False, configuration=True)
+    return lib, [(v.name, v.type) for v in db_type.fields]
+
+
+def put(main: CompiledMain, emulator: S7CommEmulator, start: int, data: bytes) -> None:
+    """The bridge's PUT of ``data`` at byte ``start`` of the data block, between two scans: on
+    the PLC the bytes land in BRIDGE_DB's members; in the emulator as python-snap7's server
+    writes them (the bytes, then the write event)."""
+    emulator.block[start:start + len(data)] = data
+    emulator.written(start, len(data))
+    for name, tag in S7_DATA.items():
+        if start <= tag.byte < start + len(data):
+            raw = emulator.block[tag.byte:tag.end]
+            setattr(main.db, name.upper(), bool(raw[0] >> tag.bit & 1) if tag.type == "BOOL"
+                    else int.from_bytes(raw, "big", signed=tag.type == "INT"))
+
+
+def command_byte(bits: dict[str, bool]) -> tuple[int, bytes]:
+    """The command bits as the bridge writes them: the whole byte, a bit it does not name off."""
+    (byte,) = {S7_DATA[n].byte for n in (*FORCED_OFF, MAGNET)}
+    value = sum(1 << S7_DATA[n].bit for n, on in bits.items() if on)
+    return byte, bytes([value])
+
+
+@pytest.mark.parametrize("kind", ["never-started", "running-stopping-back",
+                                  "commands-during-trip", "random"])
+def test_bridge_main_over_s7comm_scans_as_the_s7comm_emulator(s7_program, kind):
+    """The same writes, scan for scan, to the compiled program and to hil emulate s7comm's
+    areas: the same outputs (%Q), the same command bits left in the data block, status and
+    trips."""
+    lib, members = s7_program
+    main, emulator = CompiledMain(lib, members), S7CommEmulator(S7COMM)
+    heartbeat_at = S7_DATA["heartbeat"].byte
+    emulator.refresh()
+    trips_seen = 0
+    for k, (heartbeat, bits) in enumerate(scripted(kind, 6000 if kind == "random" else 1200)):
+        if heartbeat is not None:
+            put(main, emulator, heartbeat_at, heartbeat.to_bytes(2, "big"))
+        if bits is not None:
+            put(main, emulator, *command_byte(bits))
+        main[("I", 8 * S7_AIR.byte + S7_AIR.bit)] = bool(
+            emulator.pe[S7_AIR.byte] >> S7_AIR.bit & 1)
+        main.scan()
+        emulator.station.step()
+        emulator.refresh()
+        for name, tag in S7_OUT.items():
+            driven = bool(emulator.pa[tag.byte] >> tag.bit & 1)
+            assert main[("Q", 8 * tag.byte + tag.bit)] == driven, f"scan {k}: {name}"
+        for name in (*FORCED_OFF, MAGNET):
+            tag = S7_DATA[name]
+            left = bool(emulator.block[tag.byte] >> tag.bit & 1)
+            assert bool(getattr(main.db, name.upper())) == left, f"scan {k}: DB {name}"
+        words = emulator.station.data_block()
+        assert (
+            words["status"] & 7, words["watchdog_trips"]) == (main.db.STATUS, main.db.WATCHDOG_TRIPS), f"scan {k}"
+        trips_seen = main.db.WATCHDOG_TRIPS
+    if kind != "never-started":
+        assert trips_seen >= 1
+
+
+def test_bridge_main_over_s7comm_by_hand(s7_program):
+    """The heartbeat changes in scan 50 and never again, the bridge's PUT sets every command
+    bit each scan: %Q follows them in scans 50..249 (watchdog_ms / scan_ms = 200 scans); from
+    scan 250 the valves are off and their command bits cleared in the DB, every scan, while the
+    magnet's output follows its bit; before scan 50 (never a heartbeat) the valves are off."""
+    lib, members = s7_program
+    main = CompiledMain(lib, members)
+    scans = S7COMM.plc.watchdog_scans
+    assert scans == 200
+    valves_q = [("Q", 8 * S7_OUT[n].byte + S7_OUT[n].bit) for n in FORCED_OFF]
+    magnet_q = ("Q", 8 * S7_OUT[MAGNET].byte + S7_OUT[MAGNET].bit)
+    seen = []
+    for k in range(600):
+        main.db.HEARTBEAT = 7 if k >= 50 else 0
+        for n in (*FORCED_OFF, MAGNET):
+            setattr(main.db, n.upper(), 1)
+        main.db.MAGNET = k % 2  # the magnet's bit toggles: its output follows it always
+        main.scan()
+        seen.append(([main[q] for q in valves_q], main[magnet_q], main.db.X_EXTEND,
+                     main.db.STATUS & 2, main.db.WATCHDOG_TRIPS))
+    assert all(s[0] == [False] * 5 and s[2] == 0 and s[3] == 2 for s in seen[:50])
+    driven = [k for k, s in enumerate(seen) if s[0] == [True] * 5]
+    assert driven == list(range(50, 50 + scans)), (driven[0], driven[-1])
+    assert all(s[0] == [False] * 5 and s[2] == 0 and s[3] == 2 and s[4] == 1
+               for s in seen[50 + scans:])
+    assert [s[1] for s in seen] == [bool(k % 2) for k in range(600)]
+
+
 # --- IPAN_IMITATE: the learned states handed to the PLC program ------------------------------
 
 LEARNED = Learned(Path("run"), ("k21", "k14"),
@@ -352,3 +462,30 @@ def test_the_imitation_step_hands_the_learned_states_in_order(tmp_path):
         assert seen[-1] == (expected, states[expected], expected == last), (advance, restart)
     assert {s[0] for s in seen} == set(range(len(states)))  # every state handed, bit for bit
     assert seen[-2][0] == 0  # both edges at state 1: Restart wins
+
+
+def test_bridge_main_over_modbus_holds_the_coils_safe_by_hand(tmp_path):
+    """The Modbus layout's program, compiled as exported (BRIDGE_IO on the coils, declared
+    located): MB_SERVER sets every valve coil each scan, the heartbeat changes in scan 50 and
+    never again: the coils stay set in scans 50..249 and are cleared from scan 250 on, before
+    scan 50 too; the magnet's coil is never written."""
+    sources = plc.sources(PROFILE, plc.Options("iec"))
+    files = {s.name: Writer("iec").source(s) for s in sources}
+    (db_type,) = [u for s in sources if s.name == "BRIDGE_DB" for u in s.units
+                  if isinstance(u, Struct)]
+    lib = compile_st(toolchain(), bridge_configuration(files), LOCATED, tmp_path, False,
+                     configuration=True)
+    main = CompiledMain(lib, [(v.name, v.type) for v in db_type.fields])
+    coils = PROFILE.document["io"]["coils"]
+    assert ("Q", coils[MAGNET]) not in main.located  # not even declared
+    scans = PROFILE.plc.watchdog_scans
+    set_after = []
+    for k in range(600):
+        main.db.HEARTBEAT = 7 if k >= 50 else 0
+        for name in FORCED_OFF:
+            main[("Q", coils[name])] = True
+        main.scan()
+        set_after.append([main[("Q", coils[n])] for n in FORCED_OFF])
+    driven = [k for k, s in enumerate(set_after) if s == [True] * 5]
+    assert driven == list(range(50, 50 + scans))
+    assert all(s == [False] * 5 for k, s in enumerate(set_after) if k not in driven)

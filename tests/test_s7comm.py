@@ -11,7 +11,6 @@ import pytest
 import snap7
 from hil_devices.s7comm import open_s7, refusals
 from hil_devices.s7comm.plan import read_plan, write_plan
-from hil_devices.s7comm.tags import DATA_BLOCK, INPUTS, Tag, parse
 from snap7 import SrvArea
 from snap7.s7protocol import S7Protocol
 
@@ -20,6 +19,7 @@ from hil.config.kit import ProfileError
 from hil.station.contract import FORCED_OFF
 from hil.station.device import DeviceConfigurationError
 from hil.station.image import OutputImage
+from hil.station.s7_tags import DATA_BLOCK, INPUTS, Tag, parse
 
 S7COMM = "gantry-s7comm-emulated.toml"
 

@@ -6,15 +6,15 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from typing import Annotated
 
-from hil_devices.s7comm import tags as tags_mod
 from hil_devices.s7comm.plan import write_plan
-from hil_devices.s7comm.tags import DATA_BLOCK, INPUTS, OUTPUTS, Tag
 from pydantic import AfterValidator, Field
 
 from hil.config.kit import Range, Table, Text
 from hil.config.profile import Profile
+from hil.station import s7_tags as tags_mod
 from hil.station.backoff import ReconnectConfig
 from hil.station.contract import BRIDGE_WORDS, INPUT_BITS, OUTPUT_BITS, POSITION_WORDS
+from hil.station.s7_tags import DATA_BLOCK, INPUTS, OUTPUTS, Tag
 
 Port = Annotated[int, Range(0, 65535)]
 WRITTEN = (*BRIDGE_WORDS, *OUTPUT_BITS)

@@ -4,9 +4,9 @@ Per cycle, one round trip each way: ``read`` asks for every tag the bridge reads
 bits and analog words in %I, the data block's words) in one multi-variable request
 (``hil_devices.s7comm.plan``), ``write`` writes the data block's bytes the bridge owns (the
 heartbeat, the phase, and a command bit for each output) in one request. The bridge never
-writes %Q: the PLC program (a BRIDGE_IO for this layout, which ``hil export plc`` does not yet
-write) copies each command bit to its output while the heartbeat keeps changing, and drops the
-valves when it stops, the magnet kept. An output the bridge never commanded (the magnet of a
+writes %Q: the PLC program (BRIDGE_IO and BRIDGE_CYCLE, which ``hil export plc`` writes for
+this layout) copies each command bit to its output while the heartbeat keeps changing, and drops
+the valves when it stops, the magnet kept. An output the bridge never commanded (the magnet of a
 bridge that started on a station holding a workpiece) is written back as the data block held it.
 
 Before the first cycle: the read must fit one request of the PDU the profile asks for (at
@@ -36,7 +36,6 @@ from hil_devices.modbus import s7_analog
 from hil_devices.s7comm.config import WRITTEN, S7Config, TagMap
 from hil_devices.s7comm.link import READ, WRITE, ConnectionLost, PlcError, S7Link, item_codes
 from hil_devices.s7comm.plan import Field, Item, ReadPlan, WritePlan, read_plan, write_plan
-from hil_devices.s7comm.tags import DATA_BLOCK
 
 from hil.station.contract import BRIDGE_WORDS, OUTPUT_BITS, WORKPIECE_WORDS
 from hil.station.device import (
@@ -46,6 +45,7 @@ from hil.station.device import (
     DeviceTimeoutError,
 )
 from hil.station.image import InputImage, OutputImage
+from hil.station.s7_tags import DATA_BLOCK
 
 MAX_TIMEOUTS = 3
 LAYERS = (("snap7.connection", "ISOTCPConnection", ("connect", "send_data", "receive_data",

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from hil_devices.s7comm.tags import DATA_BLOCK, INPUTS, Tag
+from hil.station.s7_tags import DATA_BLOCK, INPUTS, Tag
 
 MAX_ITEMS = 20
 """Items in one multi-variable request, at most (python-snap7's ``Client.MAX_VARS``)."""

@@ -120,8 +120,8 @@ def export_plc(args: argparse.Namespace) -> int:
                             f"{exc.strerror or exc}") from None
         written.append(args.plcopen)
     if not plc.has_bridge(profile):
-        print(f"BRIDGE_IO not written: {profile.path} has no [io] (the S7 address map of a "
-              "station behind Modbus)")
+        print(f"BRIDGE_IO not written: {profile.path} has neither [io] (the S7 address map of "
+              "a station behind Modbus) nor [tags] (its tags over S7 communication)")
     for path in written:
         print(f"wrote {path}")
     return 0

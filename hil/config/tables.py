@@ -152,7 +152,7 @@ def _ipv4(text: str) -> str:
 class PlcConfig(Table):
     """The PLC program's side of the station contract, as ``hil export plc`` writes it
     (README, "The PLC side"): the heartbeat watchdog of BRIDGE_IO, the cyclic OB it runs in,
-    and MB_SERVER's data block and connection."""
+    and MB_SERVER's data block and connection (Modbus/TCP's alone)."""
 
     watchdog_ms: Annotated[float, Range(1, 60000)] = 200.0
     """Heartbeat unchanged this long: BRIDGE_IO drops the valves to the safe state."""
@@ -161,7 +161,8 @@ class PlcConfig(Table):
     watchdog counts ``watchdog_ms / scan_ms`` scans (and MB_SERVER answers one request a
     call)."""
     data_block: Annotated[int, Range(1, 59999)] = 1
-    """The number of BRIDGE_DB, the data block MB_SERVER's MB_HOLD_REG points at."""
+    """The number of BRIDGE_DB, the data block MB_SERVER's MB_HOLD_REG points at (over S7
+    communication the block is the one ``[tags.data]`` names)."""
     bridge_address: Annotated[str, AfterValidator(_ipv4)] = ""
     """The bridge's IPv4 address: MB_SERVER takes requests from it alone (its connection's
     RemoteAddress); empty: from any client."""

@@ -4,7 +4,8 @@ Three kinds of block, in IEC 61131-3 Structured Text (``iec``: CODESYS, and what
 MatIEC check) or as TIA Portal's SCL external sources (``scl``), and as PLCopen TC6 XML:
 
 - BRIDGE_IO (``hil.plc.bridge``): the heartbeat watchdog and the data-block layout of the
-  station contract, with the fieldbus server's call and connection (MB_SERVER, in SCL);
+  station contract, over Modbus with the fieldbus server's call and connection (MB_SERVER, in
+  SCL), over S7 communication with the copy of the command bits to the outputs;
 - IPANC_BLK and IPANNET (``hil.plc.ipanc``): the learning cell and the profile's cascades;
 - with a run's folder, IPAN_LEARNED and IPAN_IMITATE (``hil.plc.imitate``): the learned states
   and the step that hands them to the PLC program.
@@ -42,8 +43,9 @@ def header(profile: Profile, what: str, options: Options) -> tuple[str, ...]:
 
 
 def has_bridge(profile: Profile) -> bool:
-    """BRIDGE_IO needs the S7 address map of a station behind Modbus (``[io]``)."""
-    return "io" in profile.document
+    """BRIDGE_IO needs the S7 address map of a station behind Modbus (``[io]``) or its tags
+    over S7 communication (``[tags]``)."""
+    return "io" in profile.document or "tags" in profile.document
 
 
 def sources(profile: Profile, options: Options) -> list[Source]:
@@ -54,13 +56,16 @@ def sources(profile: Profile, options: Options) -> list[Source]:
         b = bridge.Bridge.of(profile)
         result.append(Source("BRIDGE_DB", header(profile, "The data block of the station "
                                                  "contract.", options),
-                             (*bridge.data_block(b, scl), *((bridge.connection(b),) if scl
+                             (*bridge.data_block(b, scl), *((bridge.connection(b),)
+                                                           if scl and b.port is not None
                                                            else ()))))
         result.append(Source("BRIDGE_IO", header(profile, "The heartbeat watchdog.", options),
                              (bridge.bridge_io(b),)))
         if scl:
-            result.append(Source("BRIDGE_CYCLE", header(profile, "MB_SERVER, then BRIDGE_IO.",
-                                                        options), (bridge.cycle(b),)))
+            what = "MB_SERVER, then BRIDGE_IO." if b.port is not None else \
+                "BRIDGE_IO, then the command bits to the outputs."
+            result.append(Source("BRIDGE_CYCLE", header(profile, what, options),
+                                 (bridge.cycle(b),)))
         else:
             result.append(Source("BRIDGE_MAIN", header(profile, "The cyclic task's program.",
                                                        options), (bridge.main_program(b),)))

@@ -14,9 +14,18 @@ that scan's request:
 - every trip is counted into ``watchdog_trips`` (16 bits, wrapping), and the status word says
   running (bit 0), watchdog tripped (bit 1), air ok (bit 2), where the profile lays them out.
 
-The data block is the profile's ``[io.holding_registers]``: each word at its register, the gaps
-filled, non-optimized so that MB_SERVER's MB_HOLD_REG pointer reaches it by offset; the coils
-and discrete inputs are the output and input image bits the profile names (coil n = Q n/8.n%8).
+Two ways the bridge reaches the PLC, two layouts of the same contract:
+
+- Modbus/TCP (``[io]``): the data block is ``[io.holding_registers]``, each word at its
+  register, the gaps filled, non-optimized so that MB_SERVER's MB_HOLD_REG pointer reaches it
+  by offset; the coils and discrete inputs are the output and input image bits the profile
+  names (coil n = Q n/8.n%8): MB_SERVER writes the outputs, BRIDGE_IO holds the valves safe
+  over them.
+- S7 communication (``[tags]``): the bridge writes the data block alone (PUT/GET gives any
+  client the PLC's memory, so never %Q): each member at its tag's address in a standard-access
+  block, a command bit for each output. BRIDGE_IO holds the valves' command bits safe while
+  tripped (as it holds the coils: a trip clears them), then BRIDGE_CYCLE copies every command
+  bit to its output, the magnet's whatever the watchdog says.
 """
 
 from __future__ import annotations
@@ -25,7 +34,9 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Annotated
 
-from hil.config.kit import Range, Table
+from pydantic import Field
+
+from hil.config.kit import Range, Table, Text
 from hil.config.profile import Profile
 from hil.plc.st import (
     Assign,
@@ -49,7 +60,9 @@ from hil.plc.st import (
     Var,
     VarBlock,
 )
+from hil.station import s7_tags
 from hil.station.contract import FORCED_OFF, MAGNET, SAFE_STATE
+from hil.station.s7_tags import Tag
 
 Address = Annotated[int, Range(0, 65535)]
 STATUS_RUNNING, STATUS_WATCHDOG, STATUS_AIR = 1, 2, 4
@@ -86,40 +99,170 @@ class ServerPort(Table):
     port: Address = MODBUS_PORT
 
 
+class TagLayout(Table):
+    """``[tags]`` as the PLC program reads it (S7 communication, ``hil.station.s7_tags``): the
+    data block the bridge writes by PUT/GET, with a command bit for each output, and the
+    outputs the program copies them to."""
+
+    inputs: dict[str, Text]
+    outputs: dict[str, Text] = Field(default_factory=dict)
+    data: dict[str, Text]
+
+    def parsed(self, table: str) -> dict[str, Tag]:
+        """The table's tags; those that do not parse are left to ``problems``."""
+        result = {}
+        for name, text in getattr(self, table).items():
+            try:
+                result[name] = s7_tags.parse(text)
+            except ValueError:
+                continue
+        return result
+
+    def problems(self, profile: Profile) -> Iterator[tuple[str, str]]:
+        for table in ("inputs", "outputs", "data"):
+            for name, text in getattr(self, table).items():
+                try:
+                    s7_tags.parse(text)
+                except ValueError as exc:
+                    yield f"{table}.{name}", str(exc)
+        needed = {"outputs": ((*FORCED_OFF, MAGNET), ("BOOL",), "the output BRIDGE_IO drives"),
+                  "data": ((*FORCED_OFF, MAGNET), ("BOOL",), "its command bit"),
+                  "inputs": (("air_ok",), ("BOOL",), "the status word reports it")}
+        for table, (names, types, why) in needed.items():
+            parsed = self.parsed(table)
+            for name in names:
+                if name not in parsed:
+                    yield f"{table}.{name}", f"missing ({why})"
+                elif parsed[name].type not in types:
+                    yield f"{table}.{name}", f"{parsed[name]} is not a bit ({why})"
+        data = self.parsed("data")
+        if HEARTBEAT not in data or data[HEARTBEAT].type == "BOOL":
+            yield f"data.{HEARTBEAT}", "missing, or not a word (BRIDGE_IO watches it)"
+        blocks = sorted({t.db for t in data.values()})
+        if len(blocks) > 1:
+            yield "data", f"the tags are in DB{', DB'.join(map(str, blocks))}: BRIDGE_DB is one"
+        try:
+            standard_layout(data)
+        except ValueError as exc:
+            yield "data", str(exc)
+
+
 @dataclass(frozen=True)
 class Bridge:
-    """What the PLC side of one profile is made of."""
+    """What the PLC side of one profile is made of, for either way the bridge reaches it:
+    MB_SERVER (``[io]``: the bridge writes the coils, which are %Q) or S7 communication
+    (``[tags]``: the bridge writes command bits into the data block, and the program copies
+    them to %Q)."""
 
     profile: Profile
-    layout: StationLayout
-    port: int
+    fields: tuple[Var, ...]
+    """The data block's, in the order that gives each its address (the gaps as spares)."""
+    db: int
+    air_ok: int
+    """The pressure switch's input bit (byte * 8 + bit)."""
+    outputs: dict[str, int]
+    """The output bit of each valve and of the magnet."""
+    port: int | None
+    """MB_SERVER's port; None: S7 communication (the CPU's own PUT/GET server, port 102)."""
 
     @classmethod
     def of(cls, profile: Profile) -> Bridge:
+        if "io" in profile.document:
+            return cls.over_modbus(profile)
+        return cls.over_s7(profile)
+
+    @classmethod
+    def over_modbus(cls, profile: Profile) -> Bridge:
         p = profile.require({"io": StationLayout, "modbus": ServerPort})
-        port = p.section("modbus", ServerPort).port
-        return cls(p, p.section("io", StationLayout), port or MODBUS_PORT)
+        io = p.section("io", StationLayout)
+        by_address = {a: n for n, a in io.holding_registers.items()}
+        fields = tuple(Var(by_address.get(a, f"spare_{a}"), "WORD", Lit(0, "WORD"),
+                           f"register {a}, DBW{2 * a}") for a in range(max(by_address) + 1))
+        return cls(p, fields, p.plc.data_block, io.discrete_inputs["air_ok"],
+                   {n: io.coils[n] for n in (*FORCED_OFF, MAGNET)},
+                   p.section("modbus", ServerPort).port or MODBUS_PORT)
+
+    @classmethod
+    def over_s7(cls, profile: Profile) -> Bridge:
+        p = profile.require({"tags": TagLayout})
+        tags = p.section("tags", TagLayout)
+        data = tags.parsed("data")
+        air, outputs = tags.parsed("inputs")["air_ok"], tags.parsed("outputs")
+        return cls(p, standard_layout(data), data[HEARTBEAT].db, 8 * air.byte + air.bit,
+                   {n: 8 * outputs[n].byte + outputs[n].bit for n in (*FORCED_OFF, MAGNET)},
+                   None)
 
     @property
-    def words(self) -> list[tuple[int, str]]:
-        """The data block's words by register, gaps named ``spare_<n>``."""
-        by_address = {a: n for n, a in self.layout.holding_registers.items()}
-        return [(a, by_address.get(a, f"spare_{a}")) for a in range(max(by_address) + 1)]
+    def names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.fields)
+
+    @property
+    def words(self) -> int:
+        """The data block's length in words (what MB_HOLD_REG's pointer spans)."""
+        return len(self.fields)
+
+
+SPARE_INIT = {"BOOL": Lit(False, "BOOL"), "BYTE": Lit(0, "BYTE"), "WORD": Lit(0, "WORD"),
+              "INT": Lit(0, "INT")}
+BITS = {"BOOL": 1, "BYTE": 8, "WORD": 16, "INT": 16}
+
+
+def standard_layout(data: dict[str, Tag]) -> tuple[Var, ...]:
+    """The data block's members, in order, so that a block of standard access ("Optimized
+    block access" off) puts each tag at its address: TIA Portal packs BOOLs into the bits of a
+    byte, starts a BYTE at the next byte and an INT or a WORD at the next even one. A gap gets
+    spare members; ValueError names a tag no order can place (a word at an odd byte, an
+    overlap)."""
+    fields: list[Var] = []
+    at = 0  # the next free bit
+    for name, tag in sorted(data.items(), key=lambda kv: (kv[1].byte, kv[1].bit)):
+        target = 8 * tag.byte + tag.bit
+        while _placed(at, tag.type) < target:
+            # the rest of a byte as bits, then whole words where they fit, else a byte
+            spare = "BOOL" if at % 8 or target // 8 == at // 8 else \
+                "WORD" if at % 16 == 0 and target - at >= 16 else "BYTE"
+            start = _placed(at, spare)
+            fields.append(Var(f"spare_{start // 8}" + (f"_{start % 8}" if spare == "BOOL"
+                                                       else ""), spare, SPARE_INIT[spare],
+                              "spare"))
+            at = start + BITS[spare]
+        if _placed(at, tag.type) != target:
+            why = "a word at an odd byte" if tag.type != "BOOL" and tag.byte % 2 else \
+                "it overlaps the tag before it"
+            raise ValueError(f"{name} = {tag}: no member of a standard-access block is there "
+                             f"({why})")
+        fields.append(Var(name, tag.type, SPARE_INIT[tag.type], str(tag)))
+        at = target + BITS[tag.type]
+    return tuple(fields)
+
+
+def _placed(at: int, type_: str) -> int:
+    """Where TIA Portal puts a member of ``type_`` when the next free bit is ``at``."""
+    if type_ == "BOOL":
+        return at
+    step = 8 if type_ == "BYTE" else 16
+    return -(-at // step) * step
 
 
 def data_block(b: Bridge, scl: bool) -> tuple[Unit, ...]:
     """SCL: the data block itself, non-optimized. IEC (which has no data blocks): a structure
     of the words and a global variable of it."""
-    fields = tuple(Var(name, "WORD", Lit(0, "WORD"), f"register {a}, DBW{2 * a}")
-                   for a, name in b.words)
-    about = (f"{DB}: the holding registers the fieldbus server serves ({len(fields)} words), "
-             f"laid out as", f"[io.holding_registers] of {b.profile.path.name}: register n is "
-             "word n (DBW 2n).")
+    name = b.profile.path.name
+    if b.port is not None:
+        about: tuple[str, ...] = (
+            f"{DB}: the holding registers the fieldbus server serves ({b.words} words), "
+            f"laid out as", f"[io.holding_registers] of {name}: register n is word n (DBW 2n).")
+        number = (f"Non-optimized, number plc.data_block = {b.db}: MB_HOLD_REG points at it "
+                  "by that number and offset.")
+    else:
+        about = (f"{DB}: the data block the bridge reads and writes by PUT/GET, laid out as "
+                 f"[tags.data] of {name}:", "each member at its tag's address, the gaps as "
+                 "spares; the bridge writes the heartbeat and the command bits.")
+        number = (f"Non-optimized (standard access: absolute addresses), number {b.db}, as "
+                  "[tags.data] names it.")
     if scl:
-        return (Globals(DB, (*about, f"Non-optimized, number plc.data_block = "
-                                     f"{b.profile.plc.data_block}: MB_HOLD_REG points at it by "
-                                     "that number and offset."), fields, optimized=False),)
-    return (Struct(f"{DB}_T", about, fields),
+        return (Globals(DB, (*about, number), b.fields, optimized=False),)
+    return (Struct(f"{DB}_T", about, b.fields),
             Globals(DB, (f"the data block as a global variable of {DB}_T",),
                     (Var(DB, f"{DB}_T"),)))
 
@@ -166,8 +309,11 @@ def bridge_io(b: Bridge) -> Pou:
         "or never changed since start: Tripped, the valves FALSE every scan until it changes;",
         "the magnet is never written. Trips are counted (16 bits); Status: bit 0 running,",
         "bit 1 watchdog tripped, bit 2 air ok.",
-        "Valves: " + ", ".join(f"{n} = Q{_bit(b.layout.coils[n])}" for n in FORCED_OFF)
-        + f"; the magnet: {MAGNET} = Q{_bit(b.layout.coils[MAGNET])}.",
+        "Valves: " + ", ".join(f"{n} = Q{_bit(b.outputs[n])}" for n in FORCED_OFF)
+        + f"; the magnet: {MAGNET} = Q{_bit(b.outputs[MAGNET])}."
+        + ("" if b.port is not None else " Over S7 communication the valves it is given are"),
+        *(() if b.port is not None else (
+            f"their command bits in {DB}, which BRIDGE_CYCLE then copies to the outputs.",)),
     )
     return Pou("FUNCTION_BLOCK", "BRIDGE_IO", comment, (
         VarBlock("VAR_INPUT", (
@@ -193,36 +339,56 @@ def _bit(address: int) -> str:
     return f"{address // 8}.{address % 8}"
 
 
-def _io_call(b: Bridge, instance: Expr, db: Expr) -> CallFb:
-    holding = b.layout.holding_registers
+def _io_call(b: Bridge, instance: Expr, db: Expr, valve: dict[str, Expr]) -> CallFb:
+    """BRIDGE_IO's call; ``valve``: what it holds safe for each valve (the coil itself when
+    MB_SERVER writes the outputs, the command bit in the data block over S7 communication)."""
     outputs: list[tuple[str, Expr]] = []
-    if "status" in holding:
+    if "status" in b.names:
         outputs.append(("Status", Member(db, "status")))
-    if "watchdog_trips" in holding:
+    if "watchdog_trips" in b.names:
         outputs.append(("WatchdogTrips", Member(db, "watchdog_trips")))
-    inputs: list[tuple[str, Expr]] = [
-        ("Heartbeat", Member(db, HEARTBEAT)),
-        ("AirOk", Io("I", b.layout.discrete_inputs["air_ok"]))]
-    inputs += [(name, Io("Q", b.layout.coils[name])) for name in FORCED_OFF]
+    inputs: list[tuple[str, Expr]] = [("Heartbeat", Member(db, HEARTBEAT)),
+                                      ("AirOk", valve["air_ok"])]
+    inputs += [(name, valve[name]) for name in FORCED_OFF]
     return CallFb(instance, tuple(inputs), tuple(outputs))
 
 
+def _copies(b: Bridge, db: Expr, output: dict[str, Expr]) -> tuple[Stmt, ...]:
+    """Over S7 communication: each command bit to its output, after the watchdog (which has
+    cleared the valves' while tripped); the magnet's always, so a held workpiece stays held."""
+    if b.port is not None:
+        return ()
+    return (Comment("the command bits to the outputs: the valves' as the watchdog left them, "
+                    "the magnet's always"),
+            *(Assign(output[n], Member(db, n)) for n in (*FORCED_OFF, MAGNET)))
+
+
 def main_program(b: Bridge) -> Pou:
-    """IEC: the program of the cyclic task, BRIDGE_IO on the located I/O (the fieldbus server of
-    an IEC runtime is configured in its device tree, not called)."""
+    """IEC: the program of the cyclic task, BRIDGE_IO on the I/O, declared located (``AT``:
+    MatIEC takes no address in a statement); the fieldbus server of an IEC runtime is
+    configured in its device tree, not called."""
+    db = Global(DB)
+    located = [Var("air_ok", "BOOL", None, "the pressure switch", at=Io("I", b.air_ok))]
+    driven = FORCED_OFF if b.port is not None else (*FORCED_OFF, MAGNET)
+    located += [Var(n, "BOOL", None, "", at=Io("Q", b.outputs[n])) for n in driven]
+    mine: dict[str, Expr] = {v.name: Ref(v.name) for v in located}
+    valve = dict(mine) if b.port is not None else \
+        {"air_ok": mine["air_ok"], **{n: Member(db, n) for n in FORCED_OFF}}
+    server = (f"server (your runtime's Modbus TCP server, holding registers = {DB}, port "
+              f"{b.port}) first," if b.port is not None else
+              f"server (your runtime's S7 communication server, with {DB} as DB{b.db}) first,")
     return Pou("PROGRAM", "BRIDGE_MAIN", (
         f"BRIDGE_MAIN: the cyclic task of period plc.scan_ms = {b.profile.plc.scan_ms:g} ms. "
-        "Order: the fieldbus",
-        f"server (your runtime's Modbus TCP server, holding registers = {DB}, port "
-        f"{b.port}) first,",
-        "then BRIDGE_IO, then the program that uses the station.",
+        "Order: the fieldbus", server, "then BRIDGE_IO, then the program that uses the station.",
     ), (VarBlock("VAR_EXTERNAL", (Var(DB, f"{DB}_T"),)),
-        VarBlock("VAR", (Var("bridge", "BRIDGE_IO"),))),
-        (_io_call(b, Ref("bridge"), Global(DB)),))
+        VarBlock("VAR", (Var("bridge", "BRIDGE_IO"),)),
+        VarBlock("VAR", tuple(located))),  # a block of located variables alone (IEC's grammar)
+        (_io_call(b, Ref("bridge"), db, valve), *_copies(b, db, mine)))
 
 
 def connection(b: Bridge) -> Globals:
     """SCL: MB_SERVER's passive TCP connection (TCON_IP_v4) with its start values."""
+    assert b.port is not None, "S7 communication has no connection of the program's"
     plc = b.profile.plc
     address = [int(x) for x in plc.bridge_address.split(".")] if plc.bridge_address \
         else [0, 0, 0, 0]
@@ -242,20 +408,34 @@ def connection(b: Bridge) -> Globals:
 
 
 def cycle(b: Bridge) -> Pou:
-    """SCL: MB_SERVER, then BRIDGE_IO, as multi-instances of one block the cyclic OB calls."""
-    words = len(b.words)
-    db = b.profile.plc.data_block
+    """SCL: the block the cyclic OB calls: over Modbus, MB_SERVER then BRIDGE_IO as its
+    multi-instances; over S7 communication (whose server is the CPU's own), BRIDGE_IO on the
+    command bits, then their copy to the outputs."""
+    db = Global(DB)
+    q: dict[str, Expr] = {n: Io("Q", bit) for n, bit in b.outputs.items()}
+    air: Expr = Io("I", b.air_ok)
+    ob = ("BRIDGE_CYCLE: call it first in a cyclic-interrupt OB (OB30) of cycle time "
+          f"plc.scan_ms = {b.profile.plc.scan_ms:g} ms:",
+          '"BRIDGE_CYCLE_DB"(); then the program that uses the station.')
+    if b.port is None:
+        return Pou("FUNCTION_BLOCK", "BRIDGE_CYCLE", (*ob, (
+            f"PUT/GET requests land in {DB} (DB{b.db}) between scans; BRIDGE_IO watches the "
+            "heartbeat and holds the valves' command bits safe while tripped; then each "
+            "command bit is copied to its output.")),
+            (VarBlock("VAR", (Var("bridge", "BRIDGE_IO"),)),),
+            (Comment("the watchdog, over the command bits the bridge wrote"),
+             _io_call(b, Ref("bridge"), db,
+                      {"air_ok": air, **{n: Member(db, n) for n in FORCED_OFF}}),
+             *_copies(b, db, q)))
     server = CallFb(Ref("mbServer"), (
         ("DISCONNECT", Lit(False, "BOOL")),
-        ("MB_HOLD_REG", Pointer(db, words)),
+        ("MB_HOLD_REG", Pointer(b.db, b.words)),
         ("CONNECT", Global(CONN, "connection"))))
     return Pou("FUNCTION_BLOCK", "BRIDGE_CYCLE", (
-        "BRIDGE_CYCLE: call it first in a cyclic-interrupt OB (OB30) of cycle time "
-        f"plc.scan_ms = {b.profile.plc.scan_ms:g} ms:",
-        '"BRIDGE_CYCLE_DB"(); then the program that uses the station. It calls MB_SERVER',
-        f"(holding registers = {DB}, DB{db}, {words} words), then BRIDGE_IO on the I/O.",
+        ob[0], ob[1] + " It calls MB_SERVER",
+        f"(holding registers = {DB}, DB{b.db}, {b.words} words), then BRIDGE_IO on the I/O.",
     ), (VarBlock("VAR", (Var("mbServer", "MB_SERVER"), Var("bridge", "BRIDGE_IO"))),),
         (Comment("the fieldbus server first: this scan's request lands in the DB and in Q"),
          server,
          Comment("then the watchdog, over what the request wrote"),
-         _io_call(b, Ref("bridge"), Global(DB))))
+         _io_call(b, Ref("bridge"), db, {"air_ok": air, **q})))

@@ -36,8 +36,8 @@ TC6 = "http://www.plcopen.org/xml/tc6_0201"
 XHTML = "http://www.w3.org/1999/xhtml"
 CREATED = "2000-01-01T00:00:00"
 """A fixed creation time: the same profile gives the same file."""
-ELEMENTARY = {"BOOL": "bool_value", "INT": "int_value", "WORD": "word", "UINT": "uint",
-              "REAL": "real", "LREAL": "lreal"}
+ELEMENTARY = {"BOOL": "bool_value", "BYTE": "byte", "INT": "int_value", "WORD": "word",
+              "UINT": "uint", "REAL": "real", "LREAL": "lreal"}
 KINDS = {"VAR_INPUT": "input_vars", "VAR_OUTPUT": "output_vars", "VAR_IN_OUT": "in_out_vars",
          "VAR": "local_vars", "VAR CONSTANT": "local_vars",
          "VAR_EXTERNAL": "external_vars", "VAR_EXTERNAL CONSTANT": "external_vars"}
@@ -67,6 +67,7 @@ def _value(writer: Writer, init: Expr | tuple[Expr, ...] | None) -> Value | None
 
 def _variable(writer: Writer, v: Var) -> VarList.Variable:
     return VarList.Variable(name=v.name, type=_type(v.type), initial_value=_value(writer, v.init),
+                            address=writer.expr(v.at) if v.at is not None else None,
                             documentation=_text(v.comment) if v.comment else None)
 
 

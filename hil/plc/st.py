@@ -167,6 +167,8 @@ class Var:
     init: Expr | tuple[Expr, ...] | None = None
     """A literal, or the elements of an array."""
     comment: str = ""
+    at: Io | None = None
+    """A located variable's address (IEC's ``AT %QX0.0``)."""
 
 
 VarKind = Literal["VAR_INPUT", "VAR_OUTPUT", "VAR_IN_OUT", "VAR", "VAR CONSTANT",
@@ -366,12 +368,13 @@ class Writer:
     def type_name(self, t: str | Array) -> str:
         if isinstance(t, Array):
             return f"ARRAY[{t.low}..{t.high}] OF {self.type_name(t.base)}"
-        elementary = t in ("BOOL", "WORD", "UINT", "INT", "REAL", "LREAL", "R_TRIG",
+        elementary = t in ("BOOL", "BYTE", "WORD", "UINT", "INT", "REAL", "LREAL", "R_TRIG",
                            "TCON_IP_v4", "MB_SERVER")
         return t if elementary or not self.scl else f'"{t}"'
 
     def var(self, v: Var, indent: str) -> str:
-        text = f"{indent}{v.name} : {self.type_name(v.type)}"
+        at = f" AT {self.expr(v.at)}" if v.at is not None else ""
+        text = f"{indent}{v.name}{at} : {self.type_name(v.type)}"
         if isinstance(v.init, tuple):
             text += " := [" + ", ".join(self.expr(x) for x in v.init) + "]"
         elif v.init is not None:

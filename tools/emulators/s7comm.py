@@ -6,12 +6,15 @@ the addresses of the profile's ``[tags]``:
 - %Q (PA): the outputs as the PLC drives them: the bridge's commands unless the watchdog
   overrides (a tripped watchdog reads back as every valve off, the magnet kept);
 - the data block (the DB of ``tags.data``): the bridge's words and the outputs' command bits,
-  as the bridge wrote them; the station's status, counters and the workpiece (refreshed before
-  every request); the test hooks ``fault_inject``, ``push_x``, ``push_y``.
+  as the bridge wrote them (the valves' cleared by a trip); the station's status, counters and
+  the workpiece (refreshed before every request); the test hooks ``fault_inject``, ``push_x``,
+  ``push_y``.
 
-What the PLC program does on a real S7-1500 (the BRIDGE_IO block of ``hil export plc``), the
-emulator does on every write to the data block: the words go to the station, then the command
-bits, which the station's watchdog passes on to the outputs while the heartbeat changes. A
+What the PLC program does on a real S7-1500 (BRIDGE_IO and BRIDGE_CYCLE of ``hil export
+plc``), the emulator does on every write to the data block: the words go to the station, then
+the command bits, which the station's watchdog passes on to the outputs while the heartbeat
+changes; a trip clears the valves' command bits in the block, as the generated program does
+(tests/test_plc_matiec.py scans that program, compiled, beside this emulator). A
 write to %I or %Q is overwritten at the next request, as a PLC's process image is at its next
 scan. An address beyond an area is refused as a PLC refuses it (python-snap7's server).
 
@@ -41,6 +44,8 @@ from hil_tools.station.plc import READ_ONLY, SIGNED_WORDS, RealTime, Station
 from hil.config import profile as profile_mod
 from hil.config.profile import Profile
 from hil.errors import UserError
+from hil.station import s7_tags
+from hil.station.s7_tags import Tag
 
 PLANT_TICK_S = 0.01
 """How often the plant is brought up to time when no request comes (the tutor and the PLC
@@ -52,27 +57,14 @@ EVENT_AREA = {1: PE, 2: PA, 5: DB}
 DEFAULT_PROFILE = "gantry-s7comm-emulated.toml"
 
 
-class Tagged:
-    """A tag of the profile as python-snap7 parses it."""
-
-    def __init__(self, name: str, text: str) -> None:
-        from snap7.tags import parse_tag
-
-        try:
-            tag = parse_tag(text)
-        except ValueError as exc:
-            raise UserError(f"tags: {name} = {text!r}: {exc}") from None
-        self.name = name
-        self.area, self.db = int(tag.area), int(tag.db_number)
-        self.byte, self.bit, self.type = int(tag.byte_offset), int(tag.bit), tag.datatype.upper()
-        self.size = 1 if self.type == "BOOL" else 2
-
-    @property
-    def end(self) -> int:
-        return self.byte + self.size
+def _parsed(name: str, text: str) -> Tag:
+    try:
+        return s7_tags.parse(text)
+    except ValueError as exc:
+        raise UserError(f"tags: {name} = {text!r}: {exc}") from None
 
 
-def _size(tags: Mapping[str, Tagged]) -> int:
+def _size(tags: Mapping[str, Tag]) -> int:
     return max((t.end for t in tags.values()), default=1)
 
 
@@ -89,9 +81,9 @@ class S7CommEmulator:
                             f"install the python-snap7 this emulator knows (pyproject.toml)")
         self.profile = profile
         table = profile.section("tags", EmulatedTags)
-        self.inputs = {n: Tagged(n, t) for n, t in table.inputs.items()}
-        self.outputs = {n: Tagged(n, t) for n, t in table.outputs.items()}
-        self.data = {n: Tagged(n, t) for n, t in table.data.items()}
+        self.inputs = {n: _parsed(n, t) for n, t in table.inputs.items()}
+        self.outputs = {n: _parsed(n, t) for n, t in table.outputs.items()}
+        self.data = {n: _parsed(n, t) for n, t in table.data.items()}
         blocks = {t.db for t in self.data.values()}
         if len(blocks) != 1:
             raise UserError(f"tags.data: the tags are in {len(blocks)} data blocks; the "
@@ -159,6 +151,12 @@ class S7CommEmulator:
         block = st.data_block()
         for name, tag in self.words.items():
             self.block[tag.byte:tag.end] = s7_analog.to_word(block[name]).to_bytes(2, "big")
+        commanded = vars(st.commanded)  # as the bridge wrote them, but for what a trip cleared
+        for name, tag in self.commands.items():
+            if commanded.get(name):
+                self.block[tag.byte] |= 1 << tag.bit
+            else:
+                self.block[tag.byte] &= ~(1 << tag.bit) & 0xFF
 
     def on_event(self, event: Any) -> None:
         """python-snap7's server events: a write to the data block (the bytes are in it by

@@ -1,6 +1,7 @@
 """S7 addresses as a profile writes them: TIA Portal's absolute address and the tag's type, in
 the syntax python-snap7's tag parser reads (``%I0.0:BOOL``, ``%IW64:INT``, ``%Q0.4:BOOL``,
-``%DB1.DBX4.0:BOOL``, ``%DB1.DBW0:WORD``).
+``%DB1.DBX4.0:BOOL``, ``%DB1.DBW0:WORD``): the ``[tags]`` of an S7-1500 over S7 communication,
+read alike by the ``s7`` driver, its emulator and the PLC side ``hil export plc`` writes.
 
 The bridge reads and writes bits (BOOL) and 16-bit words (INT, signed: an analog input's
 format; WORD, unsigned) of the inputs (%I), the outputs (%Q) and data blocks, by absolute
