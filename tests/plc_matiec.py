@@ -245,6 +245,22 @@ class Float32Block:
         return self.eno, float(self.ue), float(self.signaled)
 
 
+def configuration(program: str, globals_: str, constant: str = "") -> str:
+    """A CONFIGURATION running ``program`` once a call (a task of 1 ms), with its globals
+    (MatIEC takes a VAR_GLOBAL only in a configuration)."""
+    constants = f"  VAR_GLOBAL CONSTANT\n{constant}  END_VAR\n" if constant else ""
+    return f"""CONFIGURATION CFG
+{constants}  VAR_GLOBAL
+    {globals_}
+  END_VAR
+  RESOURCE RES ON PLC
+    TASK main(INTERVAL := T#1ms, PRIORITY := 0);
+    PROGRAM inst0 WITH main : {program};
+  END_RESOURCE
+END_CONFIGURATION
+"""
+
+
 def imitate_configuration(learned_st: str, imitate_st: str) -> str:
     """IPAN_IMITATE in a CONFIGURATION that holds the learned states as its constant global
     (MatIEC takes a VAR_GLOBAL only there), driven through globals by a program of the test's."""
@@ -268,18 +284,7 @@ PROGRAM DRIVE
   LAST := imitate.Last;
 END_PROGRAM
 
-CONFIGURATION CFG
-  VAR_GLOBAL CONSTANT
-{constant}  END_VAR
-  VAR_GLOBAL
-    {pins}
-  END_VAR
-  RESOURCE RES ON PLC
-    TASK main(INTERVAL := T#1ms, PRIORITY := 0);
-    PROGRAM inst0 WITH main : DRIVE;
-  END_RESOURCE
-END_CONFIGURATION
-"""
+{configuration("DRIVE", pins, constant)}"""
 
 
 IMITATE = """#include "iec_std_lib.h"
@@ -325,16 +330,7 @@ def bridge_configuration(files: dict[str, str]) -> str:
     return f"""{typ}
 {files["BRIDGE_IO"]}
 {files["BRIDGE_MAIN"]}
-CONFIGURATION CFG
-  VAR_GLOBAL
-    BRIDGE_DB : BRIDGE_DB_T;
-  END_VAR
-  RESOURCE RES ON PLC
-    TASK main(INTERVAL := T#1ms, PRIORITY := 0);
-    PROGRAM inst0 WITH main : BRIDGE_MAIN;
-  END_RESOURCE
-END_CONFIGURATION
-"""
+{configuration("BRIDGE_MAIN", "BRIDGE_DB : BRIDGE_DB_T;")}"""
 
 
 LOCATED = """#include "iec_std_lib.h"
