@@ -248,7 +248,8 @@ def test_the_kernel_ends_a_connection_whose_peer_stops_acknowledging(plc):
     unanswered on an idle link), so the driver reconnects without waiting for its own limit."""
     import socket
 
-    from hil_devices.modbus.client import LOST_AFTER_S, ModbusTcpClient
+    from hil_devices.modbus.client import ModbusTcpClient
+    from hil_devices.tcp import LOST_AFTER_S
     from modbus_fakes import good_reply
 
     server = plc(lambda req: [good_reply(req)])

@@ -7,11 +7,12 @@ import struct
 import time
 
 import pytest
-from hil_devices.modbus.device import MAX_IN_FLIGHT, MAX_TIMEOUTS, S7ModbusDevice
+from hil_devices.modbus.device import MAX_IN_FLIGHT, S7ModbusDevice
 from modbus_fakes import CLOSE, exception_reply, good_reply
 from tables import io, modbus
 
 from hil.config import profile
+from hil.station.connected import MAX_TIMEOUTS
 from hil.station.contract import FORCED_OFF, MAGNET
 from hil.station.device import DeviceConfigurationError
 from hil.station.image import OutputImage

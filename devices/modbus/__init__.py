@@ -6,10 +6,11 @@ Light on purpose: the plug-in object and its tables import no fieldbus library; 
 
 from __future__ import annotations
 
-from hil_devices.modbus.config import GIVE_UP_S, IoMap, ModbusConfig
+from hil_devices.modbus.config import IoMap, ModbusConfig
 
 from hil.config.profile import Profile
 from hil.plugins import DevicePlugin, Opened
+from hil.station.connected import give_up_s
 
 
 def open_modbus(profile: Profile) -> Opened:
@@ -18,7 +19,7 @@ def open_modbus(profile: Profile) -> Opened:
     config = profile.section("modbus", ModbusConfig)
     device = S7ModbusDevice(config, profile.section("io", IoMap), profile.axes,
                             profile.cycle.period_s,
-                            max(GIVE_UP_S, 2 * profile.cycle.io_fault_after_s))
+                            give_up_s(profile.cycle))
     address = f"{config.host}:{config.port}"
     return Opened(device, f"S7 at {address}", address)
 

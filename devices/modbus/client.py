@@ -25,6 +25,8 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from hil_devices.tcp import LOST_AFTER_S, lost_after
+
 from hil.station.device import DeviceOperationError, DeviceTimeoutError
 
 MBAP = struct.Struct(">HHHB")
@@ -37,27 +39,6 @@ EXCEPTION_NAMES = {
 }
 BUSY = 6
 KEEP_FOR_SPLIT_HEADER = MBAP.size - 1
-LOST_AFTER_S = 1.0
-"""A PLC whose network stack stops acknowledging (unplugged, powered off) is a lost connection
-after this long: the kernel says so (TCP_USER_TIMEOUT for data in flight, keepalive probes for
-an idle link). A PLC that acknowledges but answers late (a station process on a busy host) is
-not lost: that is the cycle's timeouts and ``io_fault_after_ms``."""
-
-
-def lost_after(sock: socket.socket, seconds: float) -> None:
-    """Ask the kernel to end the connection when the peer has not acknowledged for
-    ``seconds`` (where the platform has the options: Linux)."""
-    ms = int(seconds * 1000)
-    with contextlib.suppress(AttributeError, OSError):
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_USER_TIMEOUT, ms)
-    with contextlib.suppress(AttributeError, OSError):
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_KEEPALIVE, 1)
-        idle = max(1, int(seconds / 2))
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_KEEPIDLE, idle)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_KEEPINTVL, idle)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_KEEPCNT, 2)
-
-
 class ModbusExceptionResponse(DeviceOperationError):
     def __init__(self, function: int, code: int, what: str) -> None:
         self.function, self.code = function, code
@@ -250,6 +231,10 @@ class ModbusTcpClient:
         """Replies of the last ``collect`` that timed out before all were in, by transaction
         id: collecting the same requests again takes them from here (only the last one's are
         kept, so nothing piles up)."""
+
+    @property
+    def where(self) -> str:
+        return f"{self.host}:{self.port}"
 
     @property
     def connected(self) -> bool:

@@ -64,14 +64,6 @@ class ModbusConfig(ReconnectConfig):
         yield from super().problems(profile)
 
 
-GIVE_UP_S = 10.0
-"""A connected PLC that acknowledges every request but answers none for this long has its
-connection closed and a new one made (a server hung behind a live network stack): long after
-the process has faulted on the silence, so a station that is only slow (an emulator waiting for
-the CPU of a busy host) is not made slower by reconnects. A PLC that stops acknowledging is
-lost sooner, by the kernel (``hil_devices.modbus.client.LOST_AFTER_S``)."""
-
-
 AREAS = {"discrete_inputs": INPUT_BITS, "coils": OUTPUT_BITS,
          "input_registers": POSITION_WORDS, "holding_registers": BRIDGE_WORDS}
 """The S7 areas and the station contract's signals each must map."""

@@ -12,7 +12,7 @@ with ``ok`` False and the fault named; whether it stops the process is the progr
   still a reply); a timeout keeps the connection, and pipelined, the reads that timed out are
   awaited again in the next cycle instead of being asked anew (their reply, when it comes, is as
   fresh as the PLC's answer; unpipelined, a late reply is skipped by its transaction id); only
-  a PLC silent for ``give_up_s`` (``hil_devices.modbus.config.GIVE_UP_S``, and at least
+  a PLC silent for ``give_up_s`` (``hil.station.connected.GIVE_UP_S``, and at least
   ``MAX_TIMEOUTS`` timeouts in a row) has its connection closed and a new one tried;
 - a lost connection or an unusable reply: closed, and a new connection is tried once the backoff
   delay has passed (doubling from ``reconnect_delay_ms`` up to ``reconnect_delay_max_ms``); the
@@ -56,16 +56,11 @@ from hil_devices.modbus.client import (
 )
 from hil_devices.modbus.config import IoMap, ModbusConfig
 
+from hil.station.connected import ConnectedDevice
 from hil.station.contract import BRIDGE_WORDS, WORKPIECE_WORDS
-from hil.station.device import (
-    Device,
-    DeviceConfigurationError,
-    DeviceOperationError,
-    DeviceTimeoutError,
-)
+from hil.station.device import DeviceConfigurationError, DeviceOperationError, DeviceTimeoutError
 from hil.station.image import InputImage, OutputImage
 
-MAX_TIMEOUTS = 3
 MAX_IN_FLIGHT = 16
 """Pipelined requests awaiting replies, at most: while a PLC does not answer, the writes beyond
 it are held back (counted), so it does not come back to a backlog of stale commands."""
@@ -73,6 +68,7 @@ MAP_ERRORS = (2, 3)
 """Exception codes that mean the address map does not fit the PLC."""
 BUSY_PAUSE_S = 0.0005
 T = TypeVar("T")
+Reply = tuple[list[bool], list[int], list[int]]
 
 
 @dataclass(frozen=True)
@@ -115,40 +111,32 @@ class MapMismatch(DeviceOperationError):
                          f"this PLC")
 
 
-class S7ModbusDevice(Device):
+class S7ModbusDevice(ConnectedDevice[Reply]):
+    refusals = (MapMismatch,)
+
     def __init__(self, config: ModbusConfig, io: IoMap, axes: Mapping[str, float],
                  period_s: float, give_up_s: float = 0.0) -> None:
         """``axes``: each axis's length (the analog word's 27648). ``give_up_s``: how long a
         connected PLC may stay silent before its connection is closed (at least
-        ``MAX_TIMEOUTS`` timeouts in a row)."""
-        super().__init__()
+        ``hil.station.connected.MAX_TIMEOUTS`` timeouts in a row)."""
         self.config = config
         self.io = io
         self.axes = dict(axes)
         self.budget_s = config.io_budget_s(period_s)
         self.timeout_s = config.timeout_s(period_s)
-        self.give_up_s = give_up_s
         self.client = ModbusTcpClient(config.host, config.port, config.unit_id, self.timeout_s)
-        self.fault: str | None = None
-        self.failures = 0
-        self.timeouts_in_a_row = 0
+        super().__init__(self.client, config.backoff(), give_up_s)
         self.busy_retries = 0
         self.late_reads = 0
         """Pipelined reads whose replies were taken a cycle (or more) after they were sent."""
         self.writes_held = 0
         """Pipelined writes not sent because ``MAX_IN_FLIGHT`` requests awaited replies."""
-        self.backoff = config.backoff()
-        self._last = InputImage({}, {}, {}, ok=False, fault="not read yet")
         self._lengths = {f"{axis}_position": length for axis, length in self.axes.items()}
         self._budget_end = 0.0
         self.awaited: list[Pending] = []
         """Pipelined requests sent whose replies are still to be taken, in the order sent."""
         self.reads_awaited: list[Pending] | None = None
         """The pipelined reads among them whose replies will be the next image."""
-
-    @property
-    def connects(self) -> int:
-        return self.client.connects
 
     def _on_configure(self) -> None:
         if self.config.port == 0:
@@ -167,47 +155,11 @@ class S7ModbusDevice(Device):
                 f"holding registers {', '.join(BRIDGE_WORDS)} must be adjacent, they are at "
                 f"{[self.io.holding_registers[n] for n in BRIDGE_WORDS]}")
 
-    def _on_activate(self) -> None:
-        self._connect(self._start_budget(), first=True)
-
-    def _on_deactivate(self) -> None:
-        self.client.close()
-
-    def _on_shutdown(self) -> None:
-        self.client.close()
-
     # --- connection -------------------------------------------------------------------
 
-    def _connect(self, now: float, first: bool = False) -> bool:
-        """Connect and check the map against the PLC; False (fault recorded, the connection
-        closed: an unchecked one is never used) if it fails."""
-        self._forget_awaited()
-        try:
-            self.client.connect()
-            self._probe()
-        except MapMismatch as exc:
-            self.client.close()
-            if first:
-                raise DeviceConfigurationError(str(exc)) from None
-            self._lost(exc, now)
-            return False
-        except DeviceOperationError as exc:
-            self._lost(exc, now)
-            return False
-        self.timeouts_in_a_row = 0
-        return True
-
-    def _forget_awaited(self) -> None:
+    def _forget(self) -> None:
         self.awaited = []
         self.reads_awaited = None
-
-    def _lost(self, exc: DeviceOperationError, now: float) -> None:
-        self._forget_awaited()
-        self.failures += 1
-        self.fault = str(exc)
-        self.timeouts_in_a_row = 0
-        self.client.close()
-        self.backoff.failed(now)
 
     def _probe(self) -> None:
         """One read of every area the cycle uses (coils by FC 1), so a map that does not fit
@@ -217,8 +169,7 @@ class S7ModbusDevice(Device):
                 self._read_span(span, function)
             except ModbusExceptionResponse as exc:
                 if exc.code in MAP_ERRORS:
-                    raise MapMismatch(span, exc, f"{self.config.host}:{self.config.port}"
-                                      ) from None
+                    raise MapMismatch(span, exc, self.where) from None
                 # any other exception reply is an answer: the connection works, and the
                 # cycle's reads will name the fault
 
@@ -233,20 +184,8 @@ class S7ModbusDevice(Device):
     def _read_registers(self, span: Span, function: int) -> list[int]:
         return self._call(self.client.read_registers, function, span.start, span.count)
 
-    def _fail(self, exc: DeviceOperationError, now: float) -> None:
-        self.failures += 1
-        self.fault = str(exc)
-        if isinstance(exc, DeviceTimeoutError) and self.client.connected:
-            self.timeouts_in_a_row += 1
-            silent_s = now - self.client.answered_at
-            if self.timeouts_in_a_row < MAX_TIMEOUTS or silent_s < self.give_up_s:
-                return  # keep the connection: the reply may still come
-            exc = DeviceTimeoutError(f"{exc}; silent for {silent_s * 1000:.0f} ms "
-                                     f"({self.timeouts_in_a_row} timeouts in a row): "
-                                     f"connection closed")
-        elif isinstance(exc, ModbusExceptionResponse):
-            return  # a proper reply: the connection is fine
-        self._lost(exc, now)
+    def _answered(self, exc: DeviceOperationError) -> bool:
+        return isinstance(exc, ModbusExceptionResponse)  # a proper reply: the connection is fine
 
     def _call(self, request: Callable[..., T], *args: Any) -> T:
         """Run one request, asking again while the PLC answers busy and the budget of this
@@ -264,38 +203,22 @@ class S7ModbusDevice(Device):
 
     # --- the cycle --------------------------------------------------------------------
 
-    def _start_budget(self) -> float:
+    def _cycle_start(self) -> float:
+        """Now, and the end of this read's or write's budget (half of ``io_budget_ms``)."""
         now = time.monotonic()
         self._budget_end = now + self.budget_s / 2
         return now
 
-    def _read(self) -> InputImage:
-        now = self._start_budget()
-        if not self.client.connected:
-            # a cycle that connects only connects and checks the map: the reads come next
-            # cycle, so a reconnect costs no more of a cycle than a read does
-            if self.backoff.due(now) and self._connect(now):
-                self.fault = f"connected to {self.config.host}:{self.config.port} again"
-            return self._faulted()
-        try:
-            if self.config.pipeline:
-                bits, words, data = self._read_pipelined()
-            else:
-                bits = self._read_bits(self.di)
-                words = self._read_registers(self.ir, 4)
-                data = self._read_registers(self.hr, 3)
-        except DeviceOperationError as exc:
-            self._fail(exc, now)
-            return self._faulted()
-        self.timeouts_in_a_row = 0
-        self.backoff.succeeded()
-        self.fault = None
-        self._last = self._image(bits, words, data)
-        return self._last
+    def _read_reply(self) -> Reply:
+        if self.config.pipeline:
+            return self._read_pipelined()
+        return (self._read_bits(self.di), self._read_registers(self.ir, 4),
+                self._read_registers(self.hr, 3))
 
-    def _image(self, bits: list[bool], words: list[int], data: list[int]) -> InputImage:
+    def _took(self, reply: Reply) -> InputImage:
         """The registers read, in engineering units: the analog words as readings in mm, the
         test bench's workpiece words (INT, 0.1 mm) as a position."""
+        bits, words, data = reply
         block = {n: data[o] for n, o in self.hr.names.items()}
         analog = {n: words[o] for n, o in self.ir.names.items()}
         workpiece = None
@@ -311,7 +234,7 @@ class S7ModbusDevice(Device):
                   if n not in WORKPIECE_WORDS and n not in self._lengths},
             workpiece_mm=workpiece, workpiece_held=None if held is None else bool(held))
 
-    def _read_pipelined(self) -> tuple[list[bool], list[int], list[int]]:
+    def _read_pipelined(self) -> Reply:
         """The three reads in one segment, one round trip (``modbus.pipeline``); the replies
         to the last cycle's writes come first on the stream and are taken with them. Reads
         still awaited from a cycle that timed out are not asked again: their replies are
@@ -342,23 +265,9 @@ class S7ModbusDevice(Device):
                 decode_registers(replies[1], ir.count, batch[1][1]),
                 decode_registers(replies[2], hr.count, batch[2][1]))
 
-    def _faulted(self) -> InputImage:
-        last = self._last
-        if self.client.connected:
-            fault = str(self.fault)
-        else:
-            wait_ms = self.backoff.wait_s(time.monotonic()) * 1000
-            fault = f"{self.fault} (reconnect in {wait_ms:.0f} ms)"
-        return last._replace(ok=False, fault=fault)
-
-    def _write(self, outputs: OutputImage) -> None:
-        if not self.client.connected:
-            return
-        self._start_budget()
-        try:
-            self._send(outputs)
-        except DeviceOperationError as exc:
-            self._fail(exc, time.monotonic())
+    def _write_outputs(self, outputs: OutputImage) -> None:
+        self._cycle_start()
+        self._send(outputs)
 
     def _send(self, outputs: OutputImage, wait: bool = False) -> None:
         """``wait``: pipelined too, take the replies now (else with the next read)."""
@@ -381,7 +290,7 @@ class S7ModbusDevice(Device):
             self.awaited += self.client.send(batch)
             if wait:
                 awaited = self.awaited
-                self._forget_awaited()
+                self._forget()
                 self.client.collect(awaited)
             return
         self._call(self.client.write_registers, self.hr_out.start, data)
@@ -391,7 +300,7 @@ class S7ModbusDevice(Device):
     def _write_safe(self, outputs: OutputImage) -> None:
         """The safe state, over a fresh connection if the current one is gone (one attempt,
         bounded by the request timeout); raises if it cannot be written."""
-        self._start_budget()
+        self._cycle_start()
         if not self.client.connected:
             try:
                 self.client.connect()

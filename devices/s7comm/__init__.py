@@ -8,11 +8,11 @@ parsed by python-snap7 when a profile naming one is loaded); the driver
 
 from __future__ import annotations
 
-from hil_devices.modbus.config import GIVE_UP_S
 from hil_devices.s7comm.config import S7Config, TagMap
 
 from hil.config.profile import Profile
 from hil.plugins import DevicePlugin, Opened
+from hil.station.connected import give_up_s
 
 
 def open_s7(profile: Profile) -> Opened:
@@ -21,7 +21,7 @@ def open_s7(profile: Profile) -> Opened:
     config = profile.section("s7", S7Config)
     device = S7Device(config, profile.section("tags", TagMap), profile.axes,
                       profile.cycle.period_s,
-                      max(GIVE_UP_S, 2 * profile.cycle.io_fault_after_s))
+                      give_up_s(profile.cycle))
     address = f"{config.host}:{config.port}"
     return Opened(device, f"S7-1500 at {address} (S7 communication, rack {config.rack} slot "
                           f"{config.slot})", address)

@@ -17,7 +17,8 @@ optimized or missing data block, an address beyond a block) says so in one line 
 to change in TIA Portal (``hil_devices.s7comm.refusals``): a configuration error on the first
 connection, a device fault on a later one.
 
-A misbehaving PLC, as for the Modbus driver (faults never raise out of ``read``/``write``):
+A misbehaving PLC, as for the Modbus driver (``hil.station.connected``: faults never raise
+out of ``read``/``write``):
 no reply within the request timeout keeps the connection, and the reply is taken by the next
 request when it comes (``hil_devices.s7comm.link``); a PLC silent for ``give_up_s`` (and at
 least ``MAX_TIMEOUTS`` timeouts in a row) has its connection closed; a lost connection or a
@@ -28,7 +29,6 @@ answers is a named device fault on a connection that stays.
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -38,16 +38,11 @@ from hil_devices.s7comm.link import READ, WRITE, ConnectionLost, PlcError, S7Lin
 from hil_devices.s7comm.plan import Field, Item, ReadPlan, WritePlan, read_plan, write_plan
 from hil_devices.s7comm.tags import DATA_BLOCK
 
+from hil.station.connected import ConnectedDevice
 from hil.station.contract import BRIDGE_WORDS, OUTPUT_BITS, WORKPIECE_WORDS
-from hil.station.device import (
-    Device,
-    DeviceConfigurationError,
-    DeviceOperationError,
-    DeviceTimeoutError,
-)
+from hil.station.device import DeviceConfigurationError, DeviceOperationError, DeviceTimeoutError
 from hil.station.image import InputImage, OutputImage
 
-MAX_TIMEOUTS = 3
 LAYERS = (("snap7.connection", "ISOTCPConnection", ("connect", "send_data", "receive_data",
                                                      "data_available", "disconnect")),
           ("snap7.s7protocol", "S7Protocol", ("build_setup_communication_request",
@@ -79,36 +74,26 @@ def _decoder(fields: Mapping[str, Field]) -> list[tuple[str, int, int, int, bool
     return [(n, f.item, f.offset, f.bit, f.type == "INT") for n, f in fields.items()]
 
 
-class S7Device(Device):
+class S7Device(ConnectedDevice[list[bytearray]]):
+    refusals = (PlcError, DeviceConfigurationError)
+    link: S7Link
+
     def __init__(self, config: S7Config, tagmap: TagMap, axes: Mapping[str, float],
                  period_s: float, give_up_s: float = 0.0) -> None:
         """``axes``: each axis's length (the analog word's 27648). ``give_up_s``: how long a
         connected PLC may stay silent before its connection is closed."""
-        super().__init__()
         self.config = config
         self.tagmap = tagmap
         self.axes = dict(axes)
         self.timeout_s = config.timeout_s(period_s)
-        self.give_up_s = give_up_s
-        self.link = S7Link(config.host, config.port, config.rack, config.slot,
-                           config.pdu_bytes, self.timeout_s, config.connect_timeout_s(period_s))
-        self.fault: str | None = None
-        self.failures = 0
-        self.timeouts_in_a_row = 0
+        super().__init__(S7Link(config.host, config.port, config.rack, config.slot,
+                                config.pdu_bytes, self.timeout_s,
+                                config.connect_timeout_s(period_s)),
+                         config.backoff(), give_up_s)
         self.writes_held = 0
         """Writes not sent because a read that timed out was still awaited."""
-        self.backoff = config.backoff()
-        self._last = InputImage({}, {}, {}, ok=False, fault="not read yet")
         self._commands: dict[str, bool] | None = None
         """Each output's command bit as the data block held it at the last good read."""
-
-    @property
-    def connects(self) -> int:
-        return self.link.connects
-
-    @property
-    def where(self) -> str:
-        return self.link.where
 
     def _on_configure(self) -> None:
         problem = snap7_problem()
@@ -141,35 +126,7 @@ class S7Device(Device):
         self._workpiece = {n: of_data[n] for n in WORKPIECE_WORDS if n in data}
         self._command_bits = _decoder({n: of_data[n] for n in OUTPUT_BITS})
 
-    def _on_activate(self) -> None:
-        self._connect(time.monotonic(), first=True)
-
-    def _on_deactivate(self) -> None:
-        self.link.close()
-
-    def _on_shutdown(self) -> None:
-        self.link.close()
-
     # --- connection -------------------------------------------------------------------
-
-    def _connect(self, now: float, first: bool = False) -> bool:
-        """Connect and check every item against the PLC; False (fault recorded, the
-        connection closed: an unchecked one is never used) if it fails. A refusal on the
-        first connection is a configuration error."""
-        try:
-            self.link.connect()
-            self._probe()
-        except (PlcError, DeviceConfigurationError) as exc:
-            self.link.close()
-            if first:
-                raise DeviceConfigurationError(str(exc)) from None
-            self._lost(DeviceOperationError(str(exc)), now)
-            return False
-        except DeviceOperationError as exc:
-            self._lost(exc, now)
-            return False
-        self.timeouts_in_a_row = 0
-        return True
 
     def _probe(self) -> None:
         """Each item read alone, then the bridge's bytes written back as they are (the same
@@ -190,51 +147,19 @@ class S7Device(Device):
         self._send(OutputImage(dict(self._commands), words),
                    f"check write of {self.writes_range}")
 
-    def _lost(self, exc: DeviceOperationError, now: float) -> None:
-        self.failures += 1
-        self.fault = str(exc)
-        self.timeouts_in_a_row = 0
-        self.link.close()
-        self.backoff.failed(now)
-
-    def _fail(self, exc: DeviceOperationError, now: float) -> None:
-        self.failures += 1
-        self.fault = str(exc)
-        if isinstance(exc, DeviceTimeoutError) and self.link.connected:
-            self.timeouts_in_a_row += 1
-            silent_s = now - self.link.answered_at
-            if self.timeouts_in_a_row < MAX_TIMEOUTS or silent_s < self.give_up_s:
-                return  # keep the connection: the reply may still come
-            exc = DeviceTimeoutError(f"{exc}; silent for {silent_s * 1000:.0f} ms "
-                                     f"({self.timeouts_in_a_row} timeouts in a row): "
-                                     f"connection closed")
-        elif isinstance(exc, PlcError) and self.link.connected:
-            return  # the PLC answered: the connection is fine
-        self._lost(exc, now)
+    def _answered(self, exc: DeviceOperationError) -> bool:
+        return isinstance(exc, PlcError) and self.link.connected  # the PLC answered
 
     # --- the cycle --------------------------------------------------------------------
 
-    def _read(self) -> InputImage:
-        now = time.monotonic()
-        if not self.link.connected:
-            # a cycle that connects only connects and checks the items: the read comes next
-            # cycle, so a reconnect costs no more of a cycle than a read does
-            if self.backoff.due(now) and self._connect(now):
-                self.fault = f"connected to {self.where} again"
-            return self._faulted()
-        try:
-            reply = self.link.exchange(
-                self.link.protocol.build_multi_read_request(self.specs), self.read_what, READ)
-            blocks = self._extract(reply, self.plan.items, self.read_what)
-        except DeviceOperationError as exc:
-            self._fail(exc, now)
-            return self._faulted()
-        self.timeouts_in_a_row = 0
-        self.backoff.succeeded()
-        self.fault = None
-        self._commands = self._command_values(blocks)
-        self._last = self._image(blocks)
-        return self._last
+    def _read_reply(self) -> list[bytearray]:
+        reply = self.link.exchange(
+            self.link.protocol.build_multi_read_request(self.specs), self.read_what, READ)
+        return self._extract(reply, self.plan.items, self.read_what)
+
+    def _took(self, reply: list[bytearray]) -> InputImage:
+        self._commands = self._command_values(reply)
+        return self._image(reply)
 
     def _extract(self, reply: dict[str, Any], items: tuple[Item, ...] | list[Item],
                  what: str) -> list[bytearray]:
@@ -286,32 +211,18 @@ class S7Device(Device):
                        for axis, i, o, length in self._positions},
             data=words, workpiece_mm=workpiece, workpiece_held=held)
 
-    def _faulted(self) -> InputImage:
-        last = self._last
-        if self.link.connected:
-            fault = str(self.fault)
-        else:
-            wait_ms = self.backoff.wait_s(time.monotonic()) * 1000
-            fault = f"{self.fault} (reconnect in {wait_ms:.0f} ms)"
-        return last._replace(ok=False, fault=fault)
-
-    def _write(self, outputs: OutputImage) -> None:
+    def _write_outputs(self, outputs: OutputImage) -> None:
         """Sent, not waited for: its acknowledgment comes while the cycle sleeps and is taken
         (and checked) by the next read. While a read that timed out is still awaited, the
         write waits for nothing either: sent if that reply is in, else held (counted; the
         PLC's watchdog sees the heartbeat stand)."""
-        if not self.link.connected:
-            return
-        try:
-            if self.link.outstanding is not None:
-                try:
-                    self.link.settle()
-                except DeviceTimeoutError:
-                    self.writes_held += 1
-                    return
-            self.link.send(self._request(outputs), self.write_what, WRITE, self._check_write)
-        except DeviceOperationError as exc:
-            self._fail(exc, time.monotonic())
+        if self.link.outstanding is not None:
+            try:
+                self.link.settle()
+            except DeviceTimeoutError:
+                self.writes_held += 1
+                return
+        self.link.send(self._request(outputs), self.write_what, WRITE, self._check_write)
 
     def _request(self, outputs: OutputImage) -> bytes:
         """One write of the bridge's bytes: its words, and each output's command bit (one

@@ -24,8 +24,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from hil_devices.modbus.client import LOST_AFTER_S, lost_after
 from hil_devices.s7comm import refusals
+from hil_devices.tcp import LOST_AFTER_S, lost_after
 
 from hil.station.device import DeviceOperationError, DeviceTimeoutError
 
