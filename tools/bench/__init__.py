@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import json
 import math
-from collections.abc import Mapping
+import sys
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,6 +75,25 @@ def missed_lines(which: str, judged: Mapping[str, Mapping[str, Any]]) -> list[st
             f"{'not measured' if v['figure'] is None else format(v['figure'], '.4g')} "
             f"(target at most {v['limit']:g})"
             for name, v in judged.items() if not v["met"]]
+
+
+def report(which: str, figures: dict[str, Any], targets: Mapping[str, Target],
+           args: argparse.Namespace, print_report: Callable[[dict[str, Any]], None]) -> int:
+    """A benchmark's end: its targets judged into ``figures`` (under ``targets``), the figures
+    printed (one JSON object with ``--json``), and with ``--check`` a line on stderr for each
+    target missed and exit status 1."""
+    figures["targets"] = verdicts(figures, targets, getattr(args, "limits", {}))
+    if args.json:
+        print(json.dumps(figures, sort_keys=True))
+    else:
+        print_report(figures)
+    missed = missed_lines(which, figures["targets"])
+    if args.check and missed:
+        sys.stdout.flush()
+        for line in missed:
+            print(line, file=sys.stderr)
+        return 1
+    return 0
 
 
 def parse_limits(given: list[str] | None, targets: Mapping[str, Target] | None,

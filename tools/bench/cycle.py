@@ -44,16 +44,15 @@ import math
 import select
 import socket
 import struct
-import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 from hil_devices.modbus import open_modbus
 from hil_devices.modbus.device import S7ModbusDevice
-from hil_tools.bench import Target, missed_lines, verdicts
+from hil_tools.bench import Target, report
 
 from hil.app import Options, bridge
 from hil.children import LISTENING, Child
@@ -500,6 +499,17 @@ def io_block(client: IoClient, cycles: int, into: IoRun) -> None:
             into.late += outcome == LATE
 
 
+def io_turns(clients: Mapping[str, IoClient], cycles: int) -> dict[str, IoRun]:
+    """The clients' cycles in turns of ``IO_BLOCK`` each, ``cycles`` in all and at least a
+    block each; every cycle timed alike by ``io_block``."""
+    runs = {name: IoRun() for name in clients}
+    names = list(clients)
+    for k in range(max(len(names), cycles // IO_BLOCK)):
+        name = names[k % len(names)]
+        io_block(clients[name], IO_BLOCK, runs[name])
+    return runs
+
+
 class CycleDevice(Protocol):
     """A driver as ``DriverIo`` drives it (the S7 driver over Modbus or S7 communication)."""
 
@@ -680,11 +690,7 @@ def io_comparison(period_ms: float, cycles: int) -> dict[str, Any]:
         clients: dict[str, IoClient] = {
             "pipelined": DriverIo(pipelined), "sequential": DriverIo(sequential),
             "raw": RawIo(port, timeout, spans), "pymodbus": PymodbusIo(port, timeout, spans)}
-        runs = {name: IoRun() for name in clients}
-        names = list(clients)
-        for k in range(max(len(names), cycles // IO_BLOCK)):
-            name = names[k % len(names)]
-            io_block(clients[name], IO_BLOCK, runs[name])
+        runs = io_turns(clients, cycles)
         for client in clients.values():
             client.close()
     finally:
@@ -838,13 +844,17 @@ def print_report(r: dict[str, Any]) -> None:
           f"{r['foxglove_messages']} messages received): wake-up p50 "
           f"{r['foxglove_wakeup_p50_us']:.1f} us against {r['bridge_wakeup_p50_us']:.1f} us "
           f"without it ({r['foxglove_ratio']:.2f}x)")
-    for name, v in r["targets"].items():
-        print(f"target {name}: {v['what']} {fmt(v['figure'])} (at most {v['limit']:g}): "
-              f"{'met' if v['met'] else 'MISSED'}")
+    print_targets(r["targets"])
 
 
 def fmt(value: float | None) -> str:
     return "not measured" if value is None else f"{value:.4g}"
+
+
+def print_targets(judged: Mapping[str, Mapping[str, Any]]) -> None:
+    for name, v in judged.items():
+        print(f"target {name}: {v['what']} {fmt(v['figure'])} (at most {v['limit']:g}): "
+              f"{'met' if v['met'] else 'MISSED'}")
 
 
 def targets_for(args: argparse.Namespace) -> dict[str, Target]:
@@ -865,16 +875,5 @@ def run(args: argparse.Namespace) -> int:
     bad = [ms for ms in asked if not 0.5 <= ms <= 1000]
     if bad:
         raise UserError(f"--period-ms {bad[0]:g}: a period from 0.5 to 1000 ms")
-    r = measure(args.quick, tuple(dict.fromkeys(asked)))
-    r["targets"] = verdicts(r, TARGETS, getattr(args, "limits", {}))
-    if args.json:
-        print(json.dumps(r, sort_keys=True))
-    else:
-        print_report(r)
-    missed = missed_lines("cycle", r["targets"])
-    if args.check and missed:
-        sys.stdout.flush()
-        for line in missed:
-            print(line, file=sys.stderr)
-        return 1
-    return 0
+    return report("cycle", measure(args.quick, tuple(dict.fromkeys(asked))), TARGETS, args,
+                  print_report)

@@ -26,16 +26,14 @@ Modbus driver sends its five in two segments and waits once.
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
 from hil_devices.s7comm import open_s7
 from hil_devices.s7comm.device import S7Device
-from hil_tools.bench import Target, cycle, missed_lines, verdicts
-from hil_tools.bench.cycle import FAILED, GOOD, IO_BLOCK, LATE, IoClient, IoRun, io_block
+from hil_tools.bench import Target, cycle, report
+from hil_tools.bench.cycle import FAILED, GOOD, IO_BLOCK, LATE, IoClient
 
 from hil.children import LISTENING, Child
 from hil.config import profile as profile_mod
@@ -158,11 +156,7 @@ def measure(period_ms: float, cycles: int) -> dict[str, Any]:
                        cycle.s7_device(mb_port, period_ms, "modbus.pipeline=true")),
                    "modbus_sequential": cycle.DriverIo(
                        cycle.s7_device(mb_port, period_ms, "modbus.pipeline=false"))}
-        runs = {name: IoRun() for name in clients}
-        names = list(clients)
-        for k in range(max(len(names), cycles // IO_BLOCK)):
-            name = names[k % len(names)]
-            io_block(clients[name], IO_BLOCK, runs[name])
+        runs = cycle.io_turns(clients, cycles)
         counters = {"driver": s7_requests(s7_port, driver), "snap7": s7_requests(s7_port, driver)}
         counters["modbus_pipelined"] = counters["modbus_sequential"] = modbus_requests(mb_port)
         requests = {name: requests_per_cycle(clients[name], counters[name], IO_BLOCK)
@@ -201,23 +195,10 @@ def print_report(r: dict[str, Any]) -> None:
           f"round trips a cycle {r['round_trips_per_cycle']:.2f} (python-snap7's "
           f"{r['raw_round_trips_per_cycle']:.2f}); the Modbus driver pipelined over it "
           f"{cycle.fmt(r['modbus_pipelined_ratio_vs_driver'])}")
-    for name, v in r["targets"].items():
-        print(f"target {name}: {v['what']} {cycle.fmt(v['figure'])} (at most {v['limit']:g}): "
-              f"{'met' if v['met'] else 'MISSED'}")
+    cycle.print_targets(r["targets"])
 
 
 def run(args: argparse.Namespace) -> int:
     period = 10.0 if not args.period_ms or 10.0 in args.period_ms else max(args.period_ms)
-    r = measure(period, 400 if args.quick else 4000)
-    r["targets"] = verdicts(r, TARGETS, getattr(args, "limits", {}))
-    if args.json:
-        print(json.dumps(r, sort_keys=True))
-    else:
-        print_report(r)
-    missed = missed_lines("cycle", r["targets"])
-    if args.check and missed:
-        sys.stdout.flush()
-        for line in missed:
-            print(line, file=sys.stderr)
-        return 1
-    return 0
+    return report("cycle", measure(period, 400 if args.quick else 4000), TARGETS, args,
+                  print_report)
