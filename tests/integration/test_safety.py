@@ -1,6 +1,10 @@
 """Safe on a real machine, with real processes on loopback: a stop by any signal keeps the
 carried workpiece, bad remote commands are rejected while the run goes on, a half-open PLC is
-left and named, a crashing or hanging cycle ends safely, and no helper outlives the bridge."""
+left and named, a crashing or hanging cycle ends safely, and no helper outlives the bridge.
+
+The scenarios taken by ``station`` run on both S7 profiles: the default (Modbus/TCP) and
+``gantry-s7comm-emulated.toml`` (S7 communication); ``test_safety_s7comm.py`` has the rest of
+the S7 communication's."""
 
 import json
 import os
@@ -9,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -29,11 +34,38 @@ from integration.procs import (
     telemetry_endpoint,
     wait_until,
 )
+from integration.snap7_view import S7COMM
 
 P = profile.load()
 COILS = io(P).coils
 HOLDING = emulated_io(P).holding_registers
 SIMULATED = ["--set", 'lfd.demonstration="simulation"']
+
+
+@dataclass(frozen=True)
+class Station:
+    """A profile the shared scenarios run on, and what its bridge says."""
+
+    profile: tuple[str, ...]
+    """``hil run``'s ``--profile`` (none: the default)."""
+    port_key: str
+    emulator: str
+    """How the bridge names the emulator it starts."""
+    silent: str
+    """The device fault a half-open PLC at ``{port}`` gives (a regular expression)."""
+
+
+STATIONS = [
+    # the default profile's request timeout: its I/O budget, 80 % of the 10 ms cycle
+    pytest.param(Station((), "modbus.port", "S7 emulator",
+                         r"device fault: FC2 address 0 count 16: no reply within 8 ms "
+                         r"\(reconnect in \d+ ms\); valves safe"), id="modbus"),
+    # each step of a connection within the I/O budget: 80 % of the 10 ms cycle
+    pytest.param(Station(("--profile", S7COMM), "s7.port", "S7comm emulator",
+                         r"device fault: connect to 127\.0\.0\.1:{port}: no ISO connection "
+                         r"confirm within 8 ms \(reconnect in \d+ ms\); valves safe"),
+                 id="s7comm"),
+]
 
 
 def bridge_for(port, out, *extra, env=None):
@@ -148,11 +180,13 @@ last state sample a subscriber got (``python -m hil_tools.bench.bounds journal``
 figure's distribution, the same measurement)."""
 
 
+@pytest.mark.parametrize("station", STATIONS)
 def test_kill_9_of_the_bridge_takes_its_emulator_along_and_the_journal_replays(tmp_path,
-                                                                               procs):
-    bridge = Process(["run", "--out", str(tmp_path), "--no-plots", *SIMULATED], "bridge")
+                                                                               procs, station):
+    bridge = Process(["run", *station.profile, "--out", str(tmp_path), "--no-plots",
+                      *SIMULATED], "bridge")
     procs.append(bridge)
-    pid = int(bridge.wait_for(r"S7 emulator \(pid (\d+)\)", 60).group(1))
+    pid = int(bridge.wait_for(rf"{station.emulator} \(pid (\d+)\)", 60).group(1))
     states = bounds.States(telemetry_endpoint(bridge))
     procs.append(states)
     # a second into the imitation: SIGKILL, then the newest state sample once none has come
@@ -246,15 +280,16 @@ def test_bad_remote_commands_during_closed_loop_imitation_are_rejected(tmp_path,
     assert len(texts) == 5
 
 
-def test_a_half_open_plc_is_left_named_and_retried(tmp_path, procs):
+@pytest.mark.parametrize("station", STATIONS)
+def test_a_half_open_plc_is_left_named_and_retried(tmp_path, procs, station):
     server = subprocess.Popen([sys.executable, str(Path(__file__).with_name("silent_plc.py")),
                                "--seconds", "60"], stdout=subprocess.PIPE, text=True)
     procs.append(Killed(server))
     port = int(server.stdout.readline().rsplit(":", 1)[1])
     started = time.monotonic()
-    r = subprocess.run([*HIL, "run", "--out", str(tmp_path), "--no-plots", "--timeout", "10",
-                        "--set", "station.start_emulator=false", "--set", f"modbus.port={port}"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run([*HIL, "run", *station.profile, "--out", str(tmp_path), "--no-plots",
+                        "--timeout", "10", "--set", "station.start_emulator=false", "--set",
+                        f"{station.port_key}={port}"], capture_output=True, text=True, timeout=60)
     elapsed = time.monotonic() - started
     server.kill()
     connections = [line for line in server.stdout.read().splitlines()
@@ -262,9 +297,7 @@ def test_a_half_open_plc_is_left_named_and_retried(tmp_path, procs):
     assert r.returncode == 1, r.stdout + r.stderr
     assert "Traceback" not in r.stdout + r.stderr
     assert len(connections) >= 3, connections
-    # the default profile's request timeout: its I/O budget, 80 % of the 10 ms cycle
-    assert re.search(r"device fault: FC2 address 0 count 16: no reply within 8 ms "
-                     r"\(reconnect in \d+ ms\); valves safe", r.stdout), r.stdout
+    assert re.search(station.silent.replace("{port}", str(port)), r.stdout), r.stdout
     assert r.stderr.strip().splitlines()[-1].startswith("hil run: ended in FAULT: device: ")
     assert elapsed < 30
 

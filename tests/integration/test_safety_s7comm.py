@@ -1,32 +1,19 @@
 """The safety scenarios of ``test_safety.py``, over S7 communication: the s7 driver on
 ``hil emulate s7comm`` in its own process, what the PLC drives seen through python-snap7's own
-client (%Q and the data block). A stop by SIGINT or SIGTERM keeps the carried workpiece, a
-``kill -9`` of the bridge takes its emulator along and leaves a journal that replays, and a
-half-open PLC (it takes the TCP connection and answers nothing) is left, named and retried."""
+client (%Q and the data block). A stop by SIGINT or SIGTERM keeps the carried workpiece, and
+the PLC's watchdog drops the valves of a bridge killed while it carries. (``kill -9`` of the
+bridge and a half-open PLC run on this profile in ``test_safety.py``, with the Modbus one's.)"""
 
-import re
 import signal
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
-from hil_tools.bench import bounds
 
 from hil.config import profile
 from hil.station.contract import FORCED_OFF, MAGNET
-from integration.procs import (
-    HIL,
-    RUN_S,
-    Process,
-    read_journal,
-    telemetry_endpoint,
-    wait_until,
-)
+from integration.procs import RUN_S, Process, read_journal, wait_until
 from integration.snap7_view import S7COMM, Snap7View
 from integration.test_s7comm import start_s7comm
-from integration.test_safety import JOURNAL_BEHIND_SLOTS, Killed, alive
 
 P = profile.load(S7COMM)
 SIMULATED = ["--set", 'lfd.demonstration="simulation"']
@@ -52,6 +39,19 @@ def sustained_drive(view, hold_s, timeout_s):
     raise AssertionError(f"no valve driven for {hold_s} s in a row within {timeout_s} s")
 
 
+def carrying(tmp_path, procs):
+    """A bridge on its own s7comm emulator, carrying the workpiece on its way: the bridge, the
+    test's view of the PLC and the valve seen driven."""
+    emulator, port = start_s7comm()
+    procs.append(emulator)
+    bridge = bridge_for(port, tmp_path)
+    procs.append(bridge)
+    view = Snap7View(P, port)
+    procs.append(view)
+    wait_until(lambda: view.word("data", "workpiece_held") == 1, 90, "the workpiece picked")
+    return bridge, view, sustained_drive(view, 0.05, 60)
+
+
 def safe_and_held(view):
     driven = view.outputs()
     assert driven[MAGNET] and not any(driven[v] for v in FORCED_OFF), driven
@@ -60,14 +60,7 @@ def safe_and_held(view):
 
 @pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_stop_during_imitation_keeps_the_carried_workpiece(tmp_path, procs, sig, status):
-    emulator, port = start_s7comm()
-    procs.append(emulator)
-    bridge = bridge_for(port, tmp_path)
-    procs.append(bridge)
-    view = Snap7View(P, port)
-    procs.append(view)
-    wait_until(lambda: view.word("data", "workpiece_held") == 1, 90, "the workpiece picked")
-    driven = sustained_drive(view, 0.05, 60)  # carrying it, on its way
+    bridge, view, driven = carrying(tmp_path, procs)
     signalled_at = time.perf_counter()
     bridge.signal(sig)
     assert bridge.wait(30) == status, "\n".join(bridge.lines[-10:])
@@ -90,37 +83,12 @@ def test_a_stop_during_imitation_keeps_the_carried_workpiece(tmp_path, procs, si
     safe_and_held(view)
 
 
-def test_kill_9_of_the_bridge_takes_its_emulator_along_and_the_journal_replays(tmp_path,
-                                                                               procs):
-    bridge = Process(["run", "--profile", S7COMM, "--out", str(tmp_path), "--no-plots",
-                      *SIMULATED], "bridge")
-    procs.append(bridge)
-    pid = int(bridge.wait_for(r"S7comm emulator \(pid (\d+)\)", 60).group(1))
-    states = bounds.States(telemetry_endpoint(bridge))
-    procs.append(states)
-    cut = bounds.kill_in_imitation(bridge, states, bridge.popen.pid, tmp_path, 1.0)
-    wait_until(lambda: not alive(pid), 10, "the emulator gone with its parent")
-    assert cut.last_state_slot > 0 and cut.behind <= JOURNAL_BEHIND_SLOTS, cut
-    r = subprocess.run([*HIL, "replay", str(tmp_path / "journal.jsonl")], capture_output=True,
-                       text=True, timeout=120)
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "the run was cut" in r.stdout and "replay stopped there" in r.stdout
-    assert re.search(rf"identical up to seq \d+ \(slot {cut.last_record_slot}\)", r.stdout)
-
-
 def test_a_bridge_killed_while_it_carries_the_plc_watchdog_drops_the_valves(tmp_path, procs):
     """SIGKILL while a valve is driven with the workpiece held, the emulator in its own
     process: the PLC (polled by python-snap7's client) drops the valves ``watchdog_ms`` after
     the last heartbeat it saw, no later than 150 ms beyond (a host stall, the plant's step, the
     poll), keeps the magnet, and its status says the watchdog tripped."""
-    emulator, port = start_s7comm()
-    procs.append(emulator)
-    bridge = bridge_for(port, tmp_path)
-    procs.append(bridge)
-    view = Snap7View(P, port)
-    procs.append(view)
-    wait_until(lambda: view.word("data", "workpiece_held") == 1, 90, "the workpiece picked")
-    sustained_drive(view, 0.05, 60)
+    bridge, view, _ = carrying(tmp_path, procs)
     beat = view.word("data", "heartbeat")
     while view.word("data", "heartbeat") == beat:  # right after a fresh heartbeat
         pass
@@ -135,27 +103,3 @@ def test_a_bridge_killed_while_it_carries_the_plc_watchdog_drops_the_valves(tmp_
     assert watchdog - 0.1 <= took <= watchdog + 0.15, took
     safe_and_held(view)
     assert view.word("data", "status") & 2
-
-
-def test_a_half_open_plc_is_left_named_and_retried(tmp_path, procs):
-    server = subprocess.Popen([sys.executable, str(Path(__file__).with_name("silent_plc.py")),
-                               "--seconds", "60"], stdout=subprocess.PIPE, text=True)
-    procs.append(Killed(server))
-    port = int(server.stdout.readline().rsplit(":", 1)[1])
-    started = time.monotonic()
-    r = subprocess.run([*HIL, "run", "--profile", S7COMM, "--out", str(tmp_path), "--no-plots",
-                        "--timeout", "10", "--set", "station.start_emulator=false", "--set",
-                        f"s7.port={port}"], capture_output=True, text=True, timeout=60)
-    elapsed = time.monotonic() - started
-    server.kill()
-    connections = [line for line in server.stdout.read().splitlines()
-                   if line.startswith("connection")]
-    assert r.returncode == 1, r.stdout + r.stderr
-    assert "Traceback" not in r.stdout + r.stderr
-    assert len(connections) >= 3, connections
-    # each step of a connection within the I/O budget: 80 % of the 10 ms cycle
-    assert re.search(rf"device fault: connect to 127\.0\.0\.1:{port}: no ISO connection "
-                     r"confirm within 8 ms \(reconnect in \d+ ms\); valves safe", r.stdout), \
-        r.stdout
-    assert r.stderr.strip().splitlines()[-1].startswith("hil run: ended in FAULT: device: ")
-    assert elapsed < 30
