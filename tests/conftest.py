@@ -69,3 +69,22 @@ def plc():
     yield start
     for server in servers:
         server.close()
+
+
+@pytest.fixture
+def server():
+    """python-snap7's server in process with the emulated S7 communication profile's areas
+    (its DB1 26 bytes), on a port the OS hands out."""
+    import logging
+
+    import snap7
+    from snap7 import SrvArea
+
+    logging.getLogger("snap7").setLevel(logging.CRITICAL)
+    s = snap7.Server(log=False)
+    s.register_area(SrvArea.PE, 0, bytearray(68))
+    s.register_area(SrvArea.PA, 0, bytearray(1))
+    s.register_area(SrvArea.DB, 1, bytearray(26))
+    s.start_to("127.0.0.1", 0)
+    yield s
+    s.stop()

@@ -2,28 +2,14 @@
 client and the driver count a reply later than the production timeout as a fault and never as
 good time, and the requests a cycle are the server's count less the two readings of it."""
 
-import logging
 import threading
 
 import pytest
-import snap7
 from hil_tools.bench import cycle, s7comm
 from snap7 import SrvArea
 
 from hil.config import profile
 from hil.errors import UserError
-
-
-@pytest.fixture
-def server():
-    logging.getLogger("snap7").setLevel(logging.CRITICAL)
-    s = snap7.Server(log=False)
-    s.register_area(SrvArea.PE, 0, bytearray(68))
-    s.register_area(SrvArea.PA, 0, bytearray(1))
-    s.register_area(SrvArea.DB, 1, bytearray(26))
-    s.start_to("127.0.0.1", 0)
-    yield s
-    s.stop()
 
 
 def stall_during(server, seconds):

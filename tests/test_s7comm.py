@@ -4,11 +4,9 @@ words of its refusals, and what it does with a PLC that stalls or goes silent (p
 own server in process, one of its areas locked: a stalled PLC; the emulator behind the same
 driver is tests/integration/test_s7comm.py)."""
 
-import logging
 import time
 
 import pytest
-import snap7
 from hil_devices.s7comm import open_s7, refusals
 from hil_devices.s7comm.plan import read_plan, write_plan
 from hil_devices.s7comm.tags import DATA_BLOCK, INPUTS, Tag, parse
@@ -169,20 +167,7 @@ def test_configure_refuses_a_read_that_one_request_of_the_asked_pdu_cannot_hold(
     open_s7(profile.load(S7COMM, ["s7.port=1", *extra])).device.configure()  # 480: fits
 
 
-# --- a stalled and a silent PLC: python-snap7's server in process ---------------------------
-
-
-@pytest.fixture
-def server():
-    """python-snap7's server with the emulated profile's areas (its DB1 26 bytes)."""
-    logging.getLogger("snap7").setLevel(logging.CRITICAL)
-    s = snap7.Server(log=False)
-    s.register_area(SrvArea.PE, 0, bytearray(68))
-    s.register_area(SrvArea.PA, 0, bytearray(1))
-    s.register_area(SrvArea.DB, 1, bytearray(26))
-    s.start_to("127.0.0.1", 0)
-    yield s
-    s.stop()
+# --- a stalled and a silent PLC: python-snap7's server in process (conftest.py's server) ---
 
 
 def device_on(server, *overrides, give_up_s=10.0):
