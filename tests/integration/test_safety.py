@@ -85,12 +85,13 @@ def holding(client, name):
 
 
 
-def sustained_drive(client, hold_s, timeout_s):
-    """The first valve the PLC shows driven in every poll for ``hold_s`` in a row."""
+def sustained_drive(outputs, hold_s, timeout_s):
+    """The first valve the PLC shows driven (``outputs()``: each output's state as the PLC
+    drives it) in every poll for ``hold_s`` in a row."""
     deadline = time.monotonic() + timeout_s
     since: dict[str, float] = {}
     while time.monotonic() < deadline:
-        now, c = time.monotonic(), coils(client)
+        now, c = time.monotonic(), outputs()
         since = {v: since.get(v, now) for v in FORCED_OFF if c[v]}
         held = [v for v, t in since.items() if now - t >= hold_s]
         if held:
@@ -133,7 +134,7 @@ def test_a_stop_during_imitation_keeps_the_carried_workpiece(tmp_path, procs, si
     wait_until(lambda: holding(client, "workpiece_held") == 1, 90, "the workpiece picked")
     # carrying it, on its way: the same valve seen driven for 50 ms (a move, not a pulse of
     # the positioning near a state), and the signal right then
-    driven = sustained_drive(client, 0.05, 60)
+    driven = sustained_drive(lambda: coils(client), 0.05, 60)
     signalled_at = time.perf_counter()
     bridge.signal(sig)
     assert bridge.wait(30) == status, "\n".join(bridge.lines[-10:])
@@ -220,7 +221,7 @@ def test_a_bridge_restarted_on_a_station_that_holds_a_workpiece_leaves_it_held(t
     client.connect()
     procs.append(client)
     wait_until(lambda: holding(client, "workpiece_held") == 1, 90, "the workpiece picked")
-    sustained_drive(client, 0.05, 60)  # carrying it, on its way
+    sustained_drive(lambda: coils(client), 0.05, 60)  # carrying it, on its way
     first.signal(signal.SIGKILL)
     first.wait(10)
     seen = []

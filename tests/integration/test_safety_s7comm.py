@@ -14,6 +14,7 @@ from hil.station.contract import FORCED_OFF, MAGNET
 from integration.procs import RUN_S, Process, read_journal, wait_until
 from integration.snap7_view import S7COMM, Snap7View
 from integration.test_s7comm import start_s7comm
+from integration.test_safety import sustained_drive
 
 P = profile.load(S7COMM)
 SIMULATED = ["--set", 'lfd.demonstration="simulation"']
@@ -23,20 +24,6 @@ def bridge_for(port, out, *extra):
     return Process(["run", "--profile", S7COMM, "--out", str(out), "--no-plots", "--timeout",
                     str(RUN_S), "--set", "station.start_emulator=false", "--set",
                     f"s7.port={port}", *SIMULATED, *extra], "bridge", log=out / "bridge.log")
-
-
-def sustained_drive(view, hold_s, timeout_s):
-    """The first valve the PLC shows driven (%Q) in every poll for ``hold_s`` in a row."""
-    deadline = time.monotonic() + timeout_s
-    since: dict[str, float] = {}
-    while time.monotonic() < deadline:
-        now, driven = time.monotonic(), view.outputs()
-        since = {v: since.get(v, now) for v in FORCED_OFF if driven[v]}
-        held = [v for v, t in since.items() if now - t >= hold_s]
-        if held:
-            return held[0]
-        time.sleep(0.005)
-    raise AssertionError(f"no valve driven for {hold_s} s in a row within {timeout_s} s")
 
 
 def carrying(tmp_path, procs):
@@ -49,7 +36,7 @@ def carrying(tmp_path, procs):
     view = Snap7View(P, port)
     procs.append(view)
     wait_until(lambda: view.word("data", "workpiece_held") == 1, 90, "the workpiece picked")
-    return bridge, view, sustained_drive(view, 0.05, 60)
+    return bridge, view, sustained_drive(view.outputs, 0.05, 60)  # %Q
 
 
 def safe_and_held(view):
