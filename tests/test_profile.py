@@ -49,7 +49,9 @@ def bad(tmp_path: Path, old: str, new: str) -> Path:
         ("trajectory = [\"k21\", \"k14\"]", "trajectory = [\"k21\", \"k19\"]", r"key lfd.trajectory: \['k21', 'k19'\]"),
         ("x_retract = 1 ", "x_retract = 0 ", r"key io.coils.x_retract: address 0 is already used by x_extend"),
         ("magnet = 5", "magnet_typo = 5", r"key io.coils.magnet: missing"),
-        ("seed = 1", "seed = 1\nsede = 2", r"key plant.sede: unknown key"),
+        ("seed = 1", "seed = 1\nsede = 2", r"key plant.sede: unknown key$"),
+        ("seed = 1", "seed = 1\nwatchdog_ms = 200",  # an older profile's
+         r"key plant.watchdog_ms: unknown key \(moved to plc.watchdog_ms"),
         ("stroke_mm = 720", "stroke_mm = 650", r"key plant.x.stroke_mm: 650 is shorter"),
         ("imitation = \"replay\"", "imitation = \"mirror\"", r"'mirror' is not one of replay, closed_loop"),
         ("listen = [\"tcp/127.0.0.1:0\"]", "listen = [\"127.0.0.1:0\"]", r"endpoint '127.0.0.1:0'"),

@@ -283,7 +283,9 @@ def _unknown_keys(path: Path, prefix: str, value: dict[str, Any],
                 known[key].append(nested)
     for key, item in value.items():
         if key not in known:
-            raise ProfileError(f"{path}: key {prefix}.{key}: unknown key")
+            where = f"{prefix}.{key}"
+            moved = f" (moved to {MOVED[where]})" if where in MOVED else ""
+            raise ProfileError(f"{path}: key {where}: unknown key{moved}")
         if known[key] and isinstance(item, dict):
             _unknown_keys(path, f"{prefix}.{key}", item, known[key])
 
@@ -307,6 +309,11 @@ def _validate(path: Path, table: str, model: type[M], value: Any) -> M:
 def _raise_problems(path: Path, table: str, value: Table, profile: Profile) -> None:
     for key, problem in value.problems(profile):
         raise ProfileError(f"{path}: key {table}.{key}: {problem}")
+
+
+MOVED = {"plant.watchdog_ms": "plc.watchdog_ms: one watchdog for the emulated PLC and the "
+                               "program hil export plc writes"}
+"""Keys an older profile may still hold, and where they are now."""
 
 
 def _error(path: Path, exc: ValidationError, prefix: tuple[str, ...]) -> ProfileError:
