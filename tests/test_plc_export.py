@@ -387,17 +387,22 @@ def test_the_s7comm_files_parse_in_both_dialects_and_say_the_same(exported_s7):
 
 def test_the_s7comm_program_copies_each_command_bit_to_its_output(exported_s7):
     """The outputs of [tags.outputs], each from its command bit of [tags.data], after the
-    watchdog; no MB_SERVER and no connection (the CPU's own server takes PUT/GET)."""
+    watchdog, a valve's only while it is not tripped (a PUT may land while the OB runs), the
+    magnet's always; no MB_SERVER and no connection (the CPU's own server takes PUT/GET)."""
     doc = tomllib.loads((SHIPPED / f"{S7COMM}.toml").read_text())["tags"]
     cycle = (exported_s7 / "scl" / "BRIDGE_CYCLE.scl").read_text()
-    copies = re.findall(r'^  (%Q\d+\.\d) := "BRIDGE_DB"\.(\w+);$', cycle, re.MULTILINE)
-    assert sorted(copies) == sorted((t.split(":")[0], n) for n, t in doc["outputs"].items())
+    copies = re.findall(r'^  (%Q\d+\.\d) := "BRIDGE_DB"\.(\w+)( AND NOT #bridge\.Tripped)?;$',
+                        cycle, re.MULTILINE)
+    assert sorted((q, n) for q, n, _ in copies) == sorted(
+        (t.split(":")[0], n) for n, t in doc["outputs"].items())
+    assert {n for _, n, gated in copies if gated} == set(doc["outputs"]) - {"magnet"}
     assert cycle.index("#bridge(") < cycle.index("%Q")  # the watchdog first
+    assert "priority above communication's (16 or more)" in " ".join(cycle.split())
     assert "MB_SERVER" not in cycle and "TCON" not in (
         exported_s7 / "scl" / "BRIDGE_DB.scl").read_text()
     main = (exported_s7 / "iec" / "BRIDGE_MAIN.st").read_text()
-    for name in ("x_extend", "magnet"):
-        assert f"  {name} := BRIDGE_DB.{name};" in main
+    assert "  x_extend := BRIDGE_DB.x_extend AND NOT bridge.Tripped;" in main
+    assert "  magnet := BRIDGE_DB.magnet;" in main
 
 
 def db_members(text: str) -> list[tuple[str, str, str]]:
@@ -447,6 +452,10 @@ def test_gaps_in_the_data_block_are_spares_where_tia_portal_puts_them(tmp_path):
      "key tags.data: requests = %DB1.DBW29: no member of a standard-access block is there (a "
      "word at an odd byte)"),
     ('tags.outputs.magnet="%QW2:WORD"', "key tags.outputs.magnet: %QW2 is not a bit"),
+    ('tags.data.heartbeat="%DB1.DBW0:INT"',
+     "key tags.data.heartbeat: %DB1.DBW0 is INT: BRIDGE_IO's heartbeat is a WORD"),
+    ('tags.data.spare_26="%DB1.DBW28:WORD"',  # after push_y (DBW24): DBW26 is a gap
+     "key tags.data: spare_26: the name of a spare member this layout needs"),
 ])
 def test_a_tag_the_plc_program_cannot_hold_is_one_line(tmp_path, override, message):
     r = hil("export", "plc", "--profile", S7COMM, "--out", str(tmp_path / "plc"), "--set",

@@ -51,6 +51,7 @@ from hil.plc.st import (
     Io,
     Lit,
     Member,
+    Not,
     Pointer,
     Pou,
     Ref,
@@ -136,8 +137,12 @@ class TagLayout(Table):
                 elif parsed[name].type not in types:
                     yield f"{table}.{name}", f"{parsed[name]} is not a bit ({why})"
         data = self.parsed("data")
-        if HEARTBEAT not in data or data[HEARTBEAT].type == "BOOL":
-            yield f"data.{HEARTBEAT}", "missing, or not a word (BRIDGE_IO watches it)"
+        if HEARTBEAT not in data:
+            yield f"data.{HEARTBEAT}", "missing (BRIDGE_IO watches it)"
+        for name in (HEARTBEAT, "status", "watchdog_trips"):
+            if name in data and data[name].type != "WORD":
+                yield f"data.{name}", (f"{data[name]} is {data[name].type}: BRIDGE_IO's "
+                                       f"{name} is a WORD")
         blocks = sorted({t.db for t in data.values()})
         if len(blocks) > 1:
             yield "data", f"the tags are in DB{', DB'.join(map(str, blocks))}: BRIDGE_DB is one"
@@ -233,6 +238,9 @@ def standard_layout(data: dict[str, Tag]) -> tuple[Var, ...]:
                              f"({why})")
         fields.append(Var(name, tag.type, SPARE_INIT[tag.type], str(tag)))
         at = target + BITS[tag.type]
+    spares = {v.name for v in fields if v.comment == "spare"}
+    for name in sorted(spares & set(data)):
+        raise ValueError(f"{name}: the name of a spare member this layout needs: rename the tag")
     return tuple(fields)
 
 
@@ -303,8 +311,10 @@ def bridge_io(b: Bridge) -> Pou:
     comment = (
         f"BRIDGE_IO: the bridge's side of the station contract ({b.profile.path.name}).",
         "Call it once a scan in a cyclic-interrupt OB of period plc.scan_ms = "
-        f"{plc.scan_ms:g} ms, after the fieldbus",
-        "server. The heartbeat word unchanged for WATCHDOG_SCANS scans in a row (plc.watchdog_ms"
+        f"{plc.scan_ms:g} ms, " + ("after the fieldbus" if b.port is not None else
+                                  "first in BRIDGE_CYCLE (the"),
+        ("server." if b.port is not None else "CPU's own server takes PUT/GET).")
+        + " The heartbeat word unchanged for WATCHDOG_SCANS scans in a row (plc.watchdog_ms"
         f" = {plc.watchdog_ms:g} ms),",
         "or never changed since start: Tripped, the valves FALSE every scan until it changes;",
         "the magnet is never written. Trips are counted (16 bits); Status: bit 0 running,",
@@ -319,7 +329,8 @@ def bridge_io(b: Bridge) -> Pou:
         VarBlock("VAR_INPUT", (
             Var("Heartbeat", "WORD", Lit(0, "WORD"), f"{DB}.{HEARTBEAT}, written by the bridge"),
             Var("AirOk", "BOOL", Lit(False, "BOOL"), "the pressure switch"))),
-        VarBlock("VAR_IN_OUT", tuple(Var(name, "BOOL", None, "a valve output")
+        VarBlock("VAR_IN_OUT", tuple(Var(name, "BOOL", None, "a valve output" if b.port
+                                         is not None else "a valve's command bit")
                                      for name in FORCED_OFF)),
         VarBlock("VAR_OUTPUT", (
             Var("Tripped", "BOOL", Lit(True, "BOOL"), "the valves are held safe"),
@@ -353,14 +364,17 @@ def _io_call(b: Bridge, instance: Expr, db: Expr, valve: dict[str, Expr]) -> Cal
     return CallFb(instance, tuple(inputs), tuple(outputs))
 
 
-def _copies(b: Bridge, db: Expr, output: dict[str, Expr]) -> tuple[Stmt, ...]:
-    """Over S7 communication: each command bit to its output, after the watchdog (which has
-    cleared the valves' while tripped); the magnet's always, so a held workpiece stays held."""
+def _copies(b: Bridge, db: Expr, output: dict[str, Expr], tripped: Expr) -> tuple[Stmt, ...]:
+    """Over S7 communication: each command bit to its output, after the watchdog: the valves'
+    only while it is not tripped (it has cleared them, but a PUT that lands while the OB runs,
+    when the OB's priority is not above communication's, could set them again before the
+    copy); the magnet's always, so a held workpiece stays held."""
     if b.port is not None:
         return ()
-    return (Comment("the command bits to the outputs: the valves' as the watchdog left them, "
-                    "the magnet's always"),
-            *(Assign(output[n], Member(db, n)) for n in (*FORCED_OFF, MAGNET)))
+    return (Comment("the command bits to the outputs: the valves' while the watchdog is not "
+                    "tripped, the magnet's always"),
+            *(Assign(output[n], Bin("AND", Member(db, n), Not(tripped))) for n in FORCED_OFF),
+            Assign(output[MAGNET], Member(db, MAGNET)))
 
 
 def main_program(b: Bridge) -> Pou:
@@ -383,7 +397,8 @@ def main_program(b: Bridge) -> Pou:
     ), (VarBlock("VAR_EXTERNAL", (Var(DB, f"{DB}_T"),)),
         VarBlock("VAR", (Var("bridge", "BRIDGE_IO"),)),
         VarBlock("VAR", tuple(located))),  # a block of located variables alone (IEC's grammar)
-        (_io_call(b, Ref("bridge"), db, valve), *_copies(b, db, mine)))
+        (_io_call(b, Ref("bridge"), db, valve),
+         *_copies(b, db, mine, Member(Ref("bridge"), "Tripped"))))
 
 
 def connection(b: Bridge) -> Globals:
@@ -419,14 +434,16 @@ def cycle(b: Bridge) -> Pou:
           '"BRIDGE_CYCLE_DB"(); then the program that uses the station.')
     if b.port is None:
         return Pou("FUNCTION_BLOCK", "BRIDGE_CYCLE", (*ob, (
-            f"PUT/GET requests land in {DB} (DB{b.db}) between scans; BRIDGE_IO watches the "
-            "heartbeat and holds the valves' command bits safe while tripped; then each "
-            "command bit is copied to its output.")),
+            f"PUT/GET requests land in {DB} (DB{b.db}) whenever the CPU serves them: give "
+            "this OB a priority above communication's (16 or more) so that none lands while it "
+            "runs. BRIDGE_IO watches the heartbeat and holds the valves' command bits safe "
+            "while tripped; then each command bit is copied to its output, a valve's only "
+            "while not tripped.")),
             (VarBlock("VAR", (Var("bridge", "BRIDGE_IO"),)),),
             (Comment("the watchdog, over the command bits the bridge wrote"),
              _io_call(b, Ref("bridge"), db,
                       {"air_ok": air, **{n: Member(db, n) for n in FORCED_OFF}}),
-             *_copies(b, db, q)))
+             *_copies(b, db, q, Member(Ref("bridge"), "Tripped"))))
     server = CallFb(Ref("mbServer"), (
         ("DISCONNECT", Lit(False, "BOOL")),
         ("MB_HOLD_REG", Pointer(b.db, b.words)),
