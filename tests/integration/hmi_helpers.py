@@ -53,6 +53,14 @@ def open_page(browser, url):
     return page
 
 
+def shown_sample(page):
+    """The state sample the page shows, read at once: its seq and both coordinates."""
+    seq, x, y = page.evaluate("[document.getElementById('pos').dataset.seq,"
+                              " document.getElementById('pos-x').textContent,"
+                              " document.getElementById('pos-y').textContent]")
+    return None if seq is None or "-" in (x, y) else (int(seq), float(x), float(y))
+
+
 def shown_position(page):
     """Both coordinates read at once (one state sample drew them)."""
     x, y = page.evaluate("[document.getElementById('pos-x').textContent,"

@@ -19,6 +19,7 @@ from integration.hmi_helpers import (
     hmi,
     open_page,
     shown_position,
+    shown_sample,
     wait_js,
 )
 from integration.procs import (
@@ -35,6 +36,9 @@ REPO = Path(__file__).resolve().parents[2]
 SCREENSHOT = REPO / "out" / "hmi" / "hmi.png"
 X_LENGTH_MM = 700.0
 CYCLE_S = 0.010
+STALE_S = 3.0
+"""The most the page may lag the station, beside busy processes (a headless Chromium and the
+HMI's loop share two cores with them)."""
 
 
 def test_the_page_follows_the_run_and_its_stop_ends_it(tmp_path, procs, browser):  # noqa: F811
@@ -58,21 +62,25 @@ def test_the_page_follows_the_run_and_its_stop_ends_it(tmp_path, procs, browser)
     assert phases[-1] == "IMITATE" and len(phases) >= 3, phases  # it changes on the page
     assert "imitating" in page.text_content("#guide")
 
-    # the position on the page is one the station published within the last second
-    checked = 0
+    # the page shows a state sample the station published, exactly (as the page rounds it),
+    # and follows the station: the sample it shows advances and is at most STALE_S behind the
+    # station's newest (measured in samples, so a busy host's delay to this test's own
+    # subscriber does not count against the page), within a second in the median
+    rate = 50  # telemetry.rate_hz of the profile
+    lags, seqs = [], []
     for _ in range(25):
         time.sleep(0.12)
-        shown = shown_position(page)
-        now = time.perf_counter()
-        recent = [(m["position_mm"]["x"], m["position_mm"]["y"])
-                  for t, k, m in list(watcher.samples)
-                  if k.endswith("/state") and now - t <= 1.0 and m["position_mm"]["x"]
-                  is not None]
-        assert shown is not None and any(abs(shown[0] - x) <= 0.051 and abs(shown[1] - y)
-                                         <= 0.051 for x, y in recent), \
-            f"page shows {shown}, the station's last second: {recent}"
-        checked += 1
-    assert checked == 25
+        shown = shown_sample(page)
+        published = {m["seq"]: m["position_mm"] for m in watcher.of("state")}
+        assert shown is not None and shown[0] in published, (shown, max(published))
+        seq, x, y = shown
+        at = published[seq]
+        # the page prints one decimal (toFixed(1)): within half of it of the sample's
+        assert abs(x - at["x"]) <= 0.05 + 1e-9 and abs(y - at["y"]) <= 0.05 + 1e-9, (shown, at)
+        lags.append(max(published) - seq)
+        seqs.append(seq)
+    assert len(set(seqs)) >= 20, seqs  # it follows the run
+    assert max(lags) <= STALE_S * rate and sorted(lags)[len(lags) // 2] <= rate, lags
     SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SCREENSHOT), full_page=True)
     assert SCREENSHOT.stat().st_size > 10_000

@@ -143,6 +143,7 @@ function drawState(s) {
   $("fault").textContent = st.fault ? `fault: ${st.fault}` : (st.device_ok ? "" : "device not answering");
   const ly = hello ? hello.lengths.y : 500;
   const p = st.position_mm;
+  $("pos").dataset.seq = String(st.seq);  // which sample the figures are (for a reader)
   $("pos-x").textContent = p.x === null ? "-" : p.x.toFixed(1);
   $("pos-y").textContent = p.y === null ? "-" : p.y.toFixed(1);
   if (p.x !== null && p.y !== null) {
