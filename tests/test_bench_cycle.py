@@ -67,6 +67,29 @@ def test_every_loop_is_measured_with_the_keys_and_what_its_design_guarantees():
     assert loops["naive_sleep"]["period_error_pct"] > 0
 
 
+@pytest.mark.parametrize("loop", [bench.sleep_until, bench.sleep_then_spin])
+def test_a_baseline_loop_that_overruns_keeps_to_its_slots(monkeypatch, loop):
+    """The work of the 4th cycle takes 2.5 periods: the loop skips the two slots it overran
+    (more if the host stalls it too) and runs the rest, so cycles and skipped slots add up to
+    the block's slots (as the runtime's block does); an overrun in the last slot counts no
+    slot beyond the block."""
+    profile = bench.cycle_profile(10.0)
+    for slow_at in (3, 9):
+        calls = []
+
+        def work(slow_at=slow_at, calls=calls):
+            calls.append(1)
+            if len(calls) == slow_at + 1:
+                time.sleep(0.025)
+
+        monkeypatch.setattr(bench, "work", work)
+        into = bench.LoopRun()
+        loop(profile, 10, into)
+        f = into.figures(profile.cycle.period_s)
+        assert f["cycles"] + f["skipped_slots"] == 10, (slow_at, f)
+        assert f["skipped_slots"] >= (2 if slow_at == 3 else 0), (slow_at, f)  # or a stall
+
+
 def slow_and_failing(delay_s):
     """Per connection: the 2nd and 4th FC 15 (the last request of a cycle) answered after
     ``delay_s``, the 6th FC 16 with exception 4 (the cycle's writes stop there)."""

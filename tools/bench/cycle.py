@@ -181,7 +181,8 @@ def naive_sleep(profile: Profile, cycles: int, into: LoopRun) -> None:
 
 def sleep_until(profile: Profile, cycles: int, into: LoopRun) -> None:
     """Absolute deadlines, ``time.sleep(deadline - now)``, no spin; an overrun goes on with
-    the next slot still ahead."""
+    the next slot still ahead. For ``cycles`` slots, as the runtime's block (a slot skipped
+    is not run again)."""
     period = profile.cycle.period_s
     into.timer_slack_lowered &= lower_timer_slack()
     clock, sleep, cpu = time.perf_counter, time.sleep, time.thread_time
@@ -191,7 +192,7 @@ def sleep_until(profile: Profile, cycles: int, into: LoopRun) -> None:
         t0 = clock() + period
         slot = 0
         cpu_first = cpu_last = cpu()
-        for _ in range(cycles):
+        while slot < cycles:
             cpu_last = cpu()
             deadline = t0 + slot * period
             remaining = deadline - clock()
@@ -205,16 +206,17 @@ def sleep_until(profile: Profile, cycles: int, into: LoopRun) -> None:
                 slot += 1
             else:
                 ahead = math.ceil((end - t0) / period)
-                into.skipped += ahead - slot - 1
+                into.skipped += min(ahead, cycles) - slot - 1  # the block's slots only
                 slot = ahead
-    into.cpu(cpu_first, cpu_last, cycles - 1)
+    into.cpu(cpu_first, cpu_last, len(lateness) - 1)
     into.lateness += lateness
     into.drift(lateness, slots, period)
 
 
 def sleep_then_spin(profile: Profile, cycles: int, into: LoopRun) -> None:
     """The least a sleep-then-spin loop does: absolute deadlines, sleep until ``spin_s``
-    before, spin the rest; an overrun goes on with the next slot still ahead."""
+    before, spin the rest; an overrun goes on with the next slot still ahead. For ``cycles``
+    slots, as the runtime's block."""
     period, spin_s = profile.cycle.period_s, profile.cycle.spin_s
     into.timer_slack_lowered &= lower_timer_slack()
     clock, sleep, cpu = time.perf_counter, time.sleep, time.thread_time
@@ -224,7 +226,7 @@ def sleep_then_spin(profile: Profile, cycles: int, into: LoopRun) -> None:
         t0 = clock() + period
         slot = 0
         cpu_first = cpu_last = cpu()
-        for _ in range(cycles):
+        while slot < cycles:
             cpu_last = cpu()
             deadline = t0 + slot * period
             remaining = deadline - clock() - spin_s
@@ -241,9 +243,9 @@ def sleep_then_spin(profile: Profile, cycles: int, into: LoopRun) -> None:
                 slot += 1
             else:
                 ahead = math.ceil((end - t0) / period)
-                into.skipped += ahead - slot - 1
+                into.skipped += min(ahead, cycles) - slot - 1  # the block's slots only
                 slot = ahead
-    into.cpu(cpu_first, cpu_last, cycles - 1)
+    into.cpu(cpu_first, cpu_last, len(lateness) - 1)
     into.lateness += lateness
     into.drift(lateness, slots, period)
 
