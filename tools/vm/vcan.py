@@ -45,11 +45,16 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 CACHE = REPO / ".cache" / "vcan-vm"
 GUEST_MODULES = ("virtio_pci", "9pnet_virtio", "9p", "vcan", "can_raw", "can_bcm")
-DEFAULT_TIMEOUT_S = 900
+DEFAULT_TIMEOUT_S = 1800
+"""The whole guest run's bound: 4 tests took 12 min of QEMU without KVM beside two busy
+processes, and one test alone more than 7 min once (README, the figures)."""
+GUEST_TEST_TIMEOUT_S = 1500
+"""pytest-timeout's bound on one test in the guest (the host's 420 s is for the host's speed)."""
 RESULTS = "junit.xml"
 """The suite's report, in the scratch folder (``/dev/vm`` in the guest)."""
 DEFAULT_COMMAND = ("{python} -m pytest -p no:cacheprovider -p no:hypothesispytest --color=no "
-                   f"-v -ra --junitxml=/dev/vm/{RESULTS} tests/vcan")
+                   f"-v -ra --timeout={GUEST_TEST_TIMEOUT_S} --junitxml=/dev/vm/{RESULTS} "
+                   "tests/vcan")
 FAULT_ENV = "HIL_VCAN_VM_FAULT"
 FAULTS = {
     "module-load": "vcan.ko in the initramfs is not a module: its insmod fails",
