@@ -89,7 +89,26 @@ def test_an_emulator_starved_of_the_cpu_is_the_hosts_and_the_run_rides_through(t
     _, records = read_journal(tmp_path / "journal.jsonl")
     failed = [r for r in records if not r["in"]["ok"]]
     assert failed and not any(r["out"]["bits"][v] for r in failed for v in FORCED_OFF)
-    assert any(r["in"].get("host_s", 0) > 0.1 for r in failed)
+    # the journal's own evidence: cycles silent for the limit or longer (the slots since the
+    # last that read well), each kept from a FAULT by the host's wait it records (silent minus
+    # the host's share below the limit; a fixed share, such as 100 ms, depends on the host)
+    would_fault = list(silent_beyond(records, IO_FAULT_AFTER_MS / 1000))
+    assert would_fault, "no cycle was silent for the limit: the CPU was not starved"
+    assert all(host_s > silent_s - IO_FAULT_AFTER_MS / 1000
+               for silent_s, host_s in would_fault), would_fault
+
+
+def silent_beyond(records, limit_s):
+    """(silent_s, host_s) of each failed read of the journal silent for ``limit_s`` or more."""
+    first = None
+    for r in records:
+        if r["in"]["ok"]:
+            first = None
+            continue
+        first = r["slot"] if first is None else first
+        silent_s = (r["slot"] - first + 1) * P.cycle.period_s
+        if silent_s >= limit_s - 1e-9:
+            yield silent_s, r["in"].get("host_s", 0.0)
 
 
 def test_an_emulator_that_stops_answering_faults_io_fault_after_its_last_reply(tmp_path, procs):
