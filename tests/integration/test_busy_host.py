@@ -92,10 +92,10 @@ def test_an_emulator_starved_of_the_cpu_is_the_hosts_and_the_run_rides_through(t
     # the journal's own evidence: cycles silent for the limit or longer (the slots since the
     # last that read well), each kept from a FAULT by the host's wait it records (silent minus
     # the host's share below the limit; a fixed share, such as 100 ms, depends on the host)
-    would_fault = list(silent_beyond(records, IO_FAULT_AFTER_MS / 1000))
+    limit_s = IO_FAULT_AFTER_MS / 1000
+    would_fault = list(silent_beyond(records, limit_s))
     assert would_fault, "no cycle was silent for the limit: the CPU was not starved"
-    assert all(host_s > silent_s - IO_FAULT_AFTER_MS / 1000
-               for silent_s, host_s in would_fault), would_fault
+    assert all(host_s > silent_s - limit_s for silent_s, host_s in would_fault), would_fault
 
 
 def silent_beyond(records, limit_s):
