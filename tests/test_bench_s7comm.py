@@ -1,6 +1,6 @@
 """``hil bench cycle --device s7`` where it does not depend on timing: the bare python-snap7
 client and the driver count a reply later than the production timeout as a fault and never as
-good time, and the requests a cycle are the server's count less the two readings of it."""
+good time, and the requests a cycle are the server's count, settled, less its own readings."""
 
 import threading
 
@@ -44,16 +44,30 @@ def test_a_reply_later_than_the_production_timeout_is_a_fault_not_good_time(serv
         device.shutdown()
 
 
-def test_the_requests_a_cycle_leave_out_the_two_readings_of_the_counter():
-    counts = iter([100, 100 + 2 * 50 + 1])  # the second reading counted before it is answered
+def test_the_requests_a_cycle_leave_out_the_readings_of_the_counter(monkeypatch):
+    monkeypatch.setattr(s7comm.time, "sleep", lambda s: None)
+    # each reading is counted before it is answered; a write still in flight before the block
+    # (101 -> 103) is not the block's, one still in flight after it (204 -> 206) is
+    counts = iter([101, 103, 104, 104 + 2 * 50 - 1 + 1, 206, 207])
 
     class Cycling(cycle.IoClient):
-        def cycle(self):
-            return cycle.GOOD
+        def __init__(self, outcomes):
+            self.outcomes = iter(outcomes)
 
-    assert s7comm.requests_per_cycle(Cycling(), lambda: next(counts), 50) == 2.0
-    wrapped = iter([65530, (65530 + 5 * 4 + 1) % 65536])  # the 16-bit word wraps
-    assert s7comm.requests_per_cycle(Cycling(), lambda: next(wrapped), 4) == 5.0
+        def cycle(self):
+            return next(self.outcomes)
+
+    outcomes = [cycle.GOOD] * 47 + [cycle.LATE, cycle.FAILED, cycle.GOOD]
+    assert s7comm.requests_per_cycle(Cycling(outcomes), lambda: next(counts), 50) == (2.0, 2)
+    wrapped = iter([65530, 65531, (65531 + 5 * 4 + 1) % 65536, (65531 + 5 * 4 + 2) % 65536])
+    assert s7comm.requests_per_cycle(Cycling([cycle.GOOD] * 4), lambda: next(wrapped),
+                                     4) == (5.0, 0)
+
+
+def test_a_counter_that_never_settles_is_named():
+    moving = iter(range(0, 10_000, 3))
+    with pytest.raises(UserError, match="request counter did not settle in 5 readings 1 ms"):
+        s7comm.settled(lambda: next(moving), wait_s=0.001, tries=5)
 
 
 def test_device_is_a_cycle_option_only():

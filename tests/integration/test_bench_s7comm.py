@@ -14,20 +14,31 @@ def bench(*args):
                           capture_output=True, text=True, timeout=300)
 
 
+def at_least(per_cycle, client):
+    """The requests a cycle its counted block must have made: every one of its cycles that was
+    good made all of them, a cycle that was not good (on a busy host: a reply later than the
+    timeout, taken in the next cycle instead of asked again, a write held while a read is still
+    awaited) cost at most a cycle's worth."""
+    block, not_good = client["requests_counted_over"], client["requests_cycles_not_good"]
+    return per_cycle * (block - not_good) / block
+
+
 def test_one_round_trip_each_way_as_the_servers_count_them():
     r = bench("--json")
     assert r.returncode == 0, r.stderr
     f = json.loads(r.stdout)
+    io = f["io"]
     # one read and one write a cycle, as the s7comm emulator counted the requests it answered
-    # (a read that timed out is answered late instead of asked again: fewer, never more);
-    # python-snap7's read_multi_vars packs the same three items into one request too
-    assert 1.9 <= f["round_trips_per_cycle"] <= 2.0
-    assert 1.9 <= f["raw_round_trips_per_cycle"] <= 2.0
+    # (counted once nothing was in flight: fewer on a busy host, never more); python-snap7's
+    # read_multi_vars packs the same three items into one request too
+    assert at_least(2, io["driver"]) <= f["round_trips_per_cycle"] <= 2.0
+    assert f["round_trips_per_cycle"] == io["driver"]["requests_per_cycle"]
+    assert at_least(2, io["snap7"]) <= f["raw_round_trips_per_cycle"] <= 2.0
     assert f["items"] == 3 and f["pdu_bytes"] == 480
     # over Modbus: FC 2, 4, 3 to read and FC 16, 15 to write, as MB_SERVER's emulator counted
     # (a reconnect's check of the map adds a few)
-    assert 4.9 <= f["io"]["modbus_pipelined"]["requests_per_cycle"] <= 5.1
-    assert 4.9 <= f["io"]["modbus_sequential"]["requests_per_cycle"] <= 5.1
+    for name in ("modbus_pipelined", "modbus_sequential"):
+        assert at_least(5, io[name]) <= io[name]["requests_per_cycle"] <= 5.1, name
     assert f["io_ratio_vs_raw"] == f["driver_io_p50_us"] / f["raw_io_p50_us"]
     assert set(f["targets"]) == {"io_ratio_vs_raw", "round_trips_per_cycle"}
     assert f["targets"]["round_trips_per_cycle"]["met"]
@@ -39,4 +50,4 @@ def test_check_names_a_target_missed():
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and re.fullmatch(
         r"hil bench cycle: target round_trips_per_cycle missed: the S7 driver's round trips a "
-        r"cycle (2|1\.9\d*) \(target at most 1\)", lines[0]), lines
+        r"cycle (2|1\.\d+) \(target at most 1\)", lines[0]), lines

@@ -17,10 +17,12 @@ fault, never good time.
   emulator, as ``hil bench cycle`` measures it.
 
 Then, for each client, one more block between two readings of its emulator's ``requests`` word
-(the requests the server answered, read by a client of the bench's own): the requests a cycle
-as the server counted them. The S7 driver and python-snap7's client await each request before
-they send the next, so theirs are round trips (``round_trips_per_cycle``); the pipelined
-Modbus driver sends its five in two segments and waits once.
+(the requests the server answered, read by a client of the bench's own once nothing is in
+flight): the requests a cycle as the server counted them, and how many of that block's cycles
+were not good (a busy host's late replies make fewer requests: ``requests_per_cycle``). The S7
+driver and python-snap7's client await each request before they send the next, so theirs are
+round trips (``round_trips_per_cycle``); the pipelined Modbus driver sends its five in two
+segments and waits once.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from hil_tools.bench.cycle import FAILED, GOOD, IO_BLOCK, LATE, IoClient
 
 from hil.children import LISTENING, Child
 from hil.config import profile as profile_mod
+from hil.errors import UserError
 
 PROFILE = "gantry-s7comm-emulated.toml"
 TARGETS = {
@@ -133,13 +136,33 @@ def modbus_requests(port: int) -> Callable[[], int]:
                                                      device_id=1).registers[0])
 
 
-def requests_per_cycle(client: IoClient, count: Callable[[], int], cycles: int) -> float:
-    """Requests the server answered a cycle, the two readings of its counter taken out (the
-    second is counted before it is answered)."""
-    before = count()
-    for _ in range(cycles):
-        client.cycle()
-    return ((count() - before) % 0x10000 - 1) / cycles
+def settled(count: Callable[[], int], wait_s: float = 0.02, tries: int = 100) -> tuple[int, int]:
+    """The server's counter once nothing is in flight (a write the client did not wait for, a
+    reply still to come): two readings ``wait_s`` apart that differ by the second alone (each
+    reading is counted before it is answered). Returns the last reading and how many were taken;
+    a server that never settles is no measurement, named in one line."""
+    last, readings = count(), 1
+    for _ in range(tries):
+        time.sleep(wait_s)
+        now = count()
+        readings += 1
+        if (now - last) % 0x10000 == 1:
+            return now, readings
+        last = now
+    raise UserError(f"the emulator's request counter did not settle in {tries} readings "
+                    f"{wait_s * 1000:g} ms apart: no count of the requests a cycle")
+
+
+def requests_per_cycle(client: IoClient, count: Callable[[], int],
+                       cycles: int) -> tuple[float, int]:
+    """Requests the server answered a cycle, the counter read once nothing was in flight before
+    and after (its own readings taken out), and how many of those cycles were not good: a reply
+    that came late is taken instead of asked again and a write is held while a read is still
+    awaited, so a busy host makes fewer requests, never more."""
+    before, _ = settled(count)
+    not_good = sum(client.cycle() != GOOD for _ in range(cycles))
+    after, readings = settled(count)
+    return ((after - before) % 0x10000 - readings) / cycles, not_good
 
 
 def measure(period_ms: float, cycles: int) -> dict[str, Any]:
@@ -159,15 +182,18 @@ def measure(period_ms: float, cycles: int) -> dict[str, Any]:
         runs = cycle.io_turns(clients, cycles)
         counters = {"driver": s7_requests(s7_port, driver), "snap7": s7_requests(s7_port, driver)}
         counters["modbus_pipelined"] = counters["modbus_sequential"] = modbus_requests(mb_port)
-        requests = {name: requests_per_cycle(clients[name], counters[name], IO_BLOCK)
-                    for name in clients}
+        counted = {name: requests_per_cycle(clients[name], counters[name], IO_BLOCK)
+                   for name in clients}
         pdu = driver.link.pdu
     finally:
         for client in clients.values():
             client.close()
         s7.stop()
         mb.stop()
-    f = {name: {**run.figures(), "requests_per_cycle": requests[name]}
+    requests = {name: per_cycle for name, (per_cycle, _) in counted.items()}
+    f = {name: {**run.figures(), "requests_per_cycle": requests[name],
+                "requests_counted_over": IO_BLOCK,
+                "requests_cycles_not_good": counted[name][1]}
          for name, run in runs.items()}
     raw50 = f["snap7"]["p50_us"]
     return {"device": "s7", "period_ms": period_ms, "io_timeout_ms": timeout * 1000,
