@@ -4,6 +4,7 @@ events, never exceptions."""
 
 import re
 import threading
+import time
 
 import pytest
 from hil_tools.station.in_process import SimDevice
@@ -123,6 +124,61 @@ def test_a_hung_stage_is_seen_while_it_hangs_and_faults_the_run_once_it_returns(
     after = [o for s, o in recorder.written if s >= fault_slot]
     assert after and not any(o.bits[v] for o in after for v in VALVES)
     assert rt.crashed is None and rt.program.phase in (Phase.FAULT, Phase.HOLD)
+
+
+def fake_proc(tmp_path, steal):
+    """A ``/proc/stat`` with each CPU's steal (ticks) and a thread ``stat`` on CPU 1."""
+    stat, thread = tmp_path / "stat", tmp_path / "thread-stat"
+    lines = [f"cpu  10 0 10 100 0 0 0 {sum(steal)} 0 0"]
+    lines += [f"cpu{n} 5 0 5 50 0 0 0 {ticks} 0 0" for n, ticks in enumerate(steal)]
+    stat.write_text("\n".join([*lines, "intr 0", ""]))
+    fields = ["0"] * 50
+    fields[36] = "1"  # processor, the 39th field
+    thread.write_text("4242 (hil) R " + " ".join(fields[1:]) + "\n")
+    return stat, thread
+
+
+@pytest.mark.parametrize(("stolen", "fault"), [((0, 45), None), ((45, 0), "write"),
+                                                ((0, 0), "write")])
+def test_a_write_held_up_while_the_hypervisor_took_its_cpu_is_the_hosts(monkeypatch, tmp_path,
+                                                                       stolen, fault):
+    """On the real clock, a write stage held 0.4 s (past ``max_cycle_ms``) while the steal of
+    the cycle thread's CPU (``/proc/stat``, here a file of the test's) grows by 0.45 s: the
+    overrun is the host's and nothing faults; the same steal on another CPU, or none, leaves
+    it the device's, and a cycle that long faults the run as it did before."""
+    import functools
+
+    import hil.loop.runtime as runtime_mod
+    from hil.loop.clock import RealClock
+    from hil.loop.run_queue import Steal
+
+    stat, thread = fake_proc(tmp_path, (100, 200))
+    monkeypatch.setattr(runtime_mod, "Steal", functools.partial(Steal, str(stat), str(thread)))
+
+    class StolenWrite:
+        """The write stage of the first cycle after 0.3 s: the steal grows, the stage waits."""
+        done = False
+
+        def at(self, stage, t_s, phase):
+            if stage == "write" and t_s >= 0.3 and not self.done:
+                self.done = True
+                fake_proc(tmp_path, (100 + stolen[0], 200 + stolen[1]))
+                time.sleep(0.4)
+
+    p = profile.load(overrides=['lfd.demonstration="simulation"', "cycle.max_cycle_ms=300",
+                                'station.device="sim"'])
+    with bridge(p, Options(telemetry=False, clock=RealClock(), injection=StolenWrite())) as b:
+        rt = b.runtime
+        rt.run(1.5)
+    faults = [t for _, t in rt.program.events if t.startswith("phase FAULT")]
+    causes = rt.stats.stages.overruns_by_cause
+    if fault is None:
+        assert faults == [] and causes.get("host", 0) >= 1 and "write" not in causes, causes
+    else:
+        assert causes.get("write") == 1, causes
+        assert len(faults) == 1 and re.fullmatch(
+            r"phase FAULT: fault: cycle watchdog: one cycle took [\d.]+ ms \(limit 300 ms; "
+            r"cause write\)", faults[0]), faults
 
 
 def test_rejected_commands_are_events_and_the_run_completes():

@@ -1,4 +1,5 @@
-"""How long the host kept this thread from running although it could: its run-queue wait.
+"""How long the host kept this thread from running although it could: its run-queue wait, and
+the time the hypervisor took its CPU.
 
 A cycle that ends late because the CPU was given to another process (a busy machine) is the
 host's doing, not the device's or the bridge's; the thread's CPU time cannot tell a thread
@@ -8,6 +9,13 @@ runnable on a run queue, and the number of times it ran. Read with ``os.pread`` 
 opened once by the thread it describes (a few microseconds; Python has no other access to it:
 ``resource.getrusage`` counts switches, not the wait). Where the kernel has no such file
 (another OS, scheduler statistics off) ``wait_s`` is None and callers fall back to CPU time.
+
+In a virtual machine the hypervisor takes a virtual CPU away now and then (10-90 ms on these
+machines): a thread on it is then neither running nor on a run queue, in the middle of a
+request as likely as anywhere, and only ``/proc/stat``'s ``steal`` column, per CPU, shows it
+(a 104 ms gap in a 5 ms sleep loop here came with 100 ms of steal on its CPU). ``Steal`` reads
+it: the raw file once a cycle (one ``pread``), parsed only for a cycle that overran, for the
+CPU the thread is on (``/proc/thread-self/stat``'s ``processor``).
 
 ``Processes`` gives the same for other processes on this host, every thread of each: the
 station's processes a run started itself (an emulator, the CAN hub). When such a station stops
@@ -53,6 +61,71 @@ class RunQueue:
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
+
+
+class Steal:
+    """The time the hypervisor took this thread's CPU; open it on the thread it is to describe.
+
+    ``mark()`` reads ``/proc/stat`` as it is now (kept raw); ``since_mark_s()`` the steal on the
+    thread's CPU from the previous mark to now (0 without one), and marks again. Where the
+    kernel has no steal column (no hypervisor that reports it, another OS) it is 0."""
+
+    def __init__(self, stat: str = "/proc/stat", thread_stat: str = "/proc/thread-self/stat"
+                 ) -> None:
+        self._stat: int | None = None
+        self._thread: int | None = None
+        self._marked = b""
+        with contextlib.suppress(OSError):
+            self._stat = os.open(stat, os.O_RDONLY)
+            self._thread = os.open(thread_stat, os.O_RDONLY)
+        if self._stat is not None and not self._per_cpu(self._read()):
+            self.close()
+
+    def _read(self) -> bytes:
+        assert self._stat is not None
+        return os.pread(self._stat, 65536, 0)
+
+    @staticmethod
+    def _per_cpu(raw: bytes) -> dict[int, int]:
+        """Each CPU's steal so far, in the kernel's ticks (``USER_HZ``: 100 a second)."""
+        steal = {}
+        for line in raw.split(b"\n"):
+            if line.startswith(b"cpu") and line[3:4].isdigit():
+                fields = line.split()
+                if len(fields) > 8:
+                    steal[int(fields[0][3:])] = int(fields[8])
+        return steal
+
+    def _cpu(self) -> int | None:
+        """The CPU the thread is on (``processor``, the 39th field of its ``stat``)."""
+        if self._thread is None:
+            return None
+        with contextlib.suppress(OSError, IndexError, ValueError):
+            return int(os.pread(self._thread, 1024, 0).rsplit(b")", 1)[1].split()[36])
+        return None
+
+    def mark(self) -> None:
+        if self._stat is not None:
+            self._marked = self._read()
+
+    def since_mark_s(self) -> float:
+        """The steal on the thread's CPU since the last mark (every CPU's most where the
+        thread's is unknown); marks again."""
+        if self._stat is None:
+            return 0.0
+        raw = self._read()
+        before, after = self._per_cpu(self._marked), self._per_cpu(raw)
+        self._marked = raw
+        stolen = {cpu: ticks - before.get(cpu, ticks) for cpu, ticks in after.items()}
+        cpu = self._cpu()
+        ticks = stolen[cpu] if cpu in stolen else max(stolen.values(), default=0)
+        return max(ticks, 0) / os.sysconf("SC_CLK_TCK")
+
+    def close(self) -> None:
+        for fd in (self._stat, self._thread):
+            if fd is not None:
+                os.close(fd)
+        self._stat = self._thread = None
 
 
 class Processes:

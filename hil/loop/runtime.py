@@ -32,7 +32,7 @@ from hil.lfd.commands import Batch, Command, Fault, Inbox, Jog, Resume, Stop
 from hil.lfd.view import ProgramView
 from hil.loop.clock import Clock
 from hil.loop.injection import Injection
-from hil.loop.run_queue import Processes, RunQueue
+from hil.loop.run_queue import Processes, RunQueue, Steal
 from hil.loop.schedule import Schedule
 from hil.loop.sink import Sink
 from hil.loop.stall import StallWatch
@@ -137,6 +137,9 @@ class Runtime:
         self.run_queue: RunQueue | None = None
         """The cycle thread's run-queue wait (opened by ``run`` on that thread)."""
         self._queued_at: float | None = None
+        self.steal: Steal | None = None
+        """The time the hypervisor took the cycle thread's CPU (opened by ``run`` on it),
+        added to the run-queue wait of a cycle that overran: the host's too."""
         self.station_processes = Processes(station_pids) if station_pids else None
         self._in_outage = False
 
@@ -163,6 +166,8 @@ class Runtime:
                 watch = StallWatch(self, stall_after_s or self.program.profile.cycle.max_cycle_s)
                 self.run_queue = RunQueue()
                 self._queued_at = self.run_queue.wait_s()
+                self.steal = Steal()
+                self.steal.mark()
             try:
                 while (not self.program.done and self.crashed is None
                        and self.schedule.slot < limit_slots):
@@ -175,6 +180,8 @@ class Runtime:
                     watch.close()
                 if self.run_queue is not None:
                     self.run_queue.close()
+                if self.steal is not None:
+                    self.steal.close()
         if self.last_outputs is not None and self.crashed is None:
             self.device.write(safe_image(self.last_outputs))
         self.sink.publish("stats", dict(self._status()))
@@ -245,9 +252,13 @@ class Runtime:
         queued = self._queued()
         cause = None
         if schedule.overruns > overruns:
+            if queued is not None and self.steal is not None:
+                queued += self.steal.since_mark_s()
             cause = stats.stages.overrun(start - deadline, skipped, stats.gc.total_s - collected,
                                          queued)
         else:
+            if self.steal is not None:
+                self.steal.mark()
             stats.stages.next_cycle()
         reason = self.watchdog.check(end - start, cause)
         if reason is not None:

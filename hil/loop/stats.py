@@ -111,12 +111,13 @@ class StageTimes:
     ``time.perf_counter`` and ``time.thread_time``. An overrun is owed to the garbage collector
     (``gc``) when its pauses took more than ``OFF_CPU`` of the cycle's lateness and work
     together (a pause in the wait makes the cycle late); to the host when the cycle woke late
-    by more than its work took, or when the thread waited on the CPU's run queue
-    (``hil.loop.run_queue``) for more than ``OFF_CPU`` of lateness and work, or when its longest
-    stage is one of the bridge's own, its thread ran for less than ``OFF_CPU`` of it and the
-    run-queue wait explains the rest (where the kernel tells none: it is taken to); to the
-    device when the longest stage waits for it (``read``, ``write``); else to that stage: the
-    bridge's own work (an own stage that blocks is the bridge's)."""
+    by more than its work took, or when the thread waited on the CPU's run queue or had its
+    CPU taken by the hypervisor (``hil.loop.run_queue``) for more than ``OFF_CPU`` of lateness
+    and work, or when its longest stage is one of the bridge's own, its thread ran for less
+    than ``OFF_CPU`` of it and the run-queue wait explains the rest (where the kernel tells
+    none: it is taken to); to the device when the longest stage waits for it (``read``,
+    ``write``); else to that stage: the bridge's own work (an own stage that blocks is the
+    bridge's)."""
 
     def __init__(self) -> None:
         self.wall = {name: Samples() for name in STAGES}
@@ -150,7 +151,8 @@ class StageTimes:
         """Count the cause of this cycle's overrun (see the class doc) and the slots it made
         the schedule skip; return the cause. ``collecting``: the garbage collector's pauses
         from the wait for this cycle to its end; ``queued``: the thread's run-queue wait over
-        the same span (None where the kernel does not say)."""
+        the same span, with the time the hypervisor took its CPU (None where the kernel does
+        not say)."""
         cycle, self._cycle = self._cycle, {}
         work = sum(wall for wall, _ in cycle.values())
         late = max(lateness, 0.0)
