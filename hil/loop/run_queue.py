@@ -10,10 +10,10 @@ opened once by the thread it describes (a few microseconds; Python has no other 
 ``resource.getrusage`` counts switches, not the wait). Where the kernel has no such file
 (another OS, scheduler statistics off) ``wait_s`` is None and callers fall back to CPU time.
 
-In a virtual machine the hypervisor takes a virtual CPU away now and then (10-90 ms on these
-machines): a thread on it is then neither running nor on a run queue, in the middle of a
-request as likely as anywhere, and only ``/proc/stat``'s ``steal`` column, per CPU, shows it
-(a 104 ms gap in a 5 ms sleep loop here came with 100 ms of steal on its CPU). ``Steal`` reads
+In a virtual machine the hypervisor takes a virtual CPU away now and then (README: A busy
+machine is not a fault): a thread on it is then neither running nor on a run queue, in the
+middle of a request as likely as anywhere, and only ``/proc/stat``'s ``steal`` column, per CPU,
+shows it. ``Steal`` reads
 it: the raw file once a cycle (one ``pread``), parsed only for a cycle that overran, for the
 CPU the thread is on (``/proc/thread-self/stat``'s ``processor``).
 
@@ -31,6 +31,8 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 SCHEDSTAT = "/proc/thread-self/schedstat"
+TICKS_PER_S = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+"""``/proc/stat``'s unit (``USER_HZ``)."""
 
 
 class RunQueue:
@@ -119,7 +121,7 @@ class Steal:
         stolen = {cpu: ticks - before.get(cpu, ticks) for cpu, ticks in after.items()}
         cpu = self._cpu()
         ticks = stolen[cpu] if cpu in stolen else max(stolen.values(), default=0)
-        return max(ticks, 0) / os.sysconf("SC_CLK_TCK")
+        return max(ticks, 0) / TICKS_PER_S
 
     def close(self) -> None:
         for fd in (self._stat, self._thread):

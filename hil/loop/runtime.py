@@ -249,16 +249,13 @@ class Runtime:
         stats.cycles += 1
         overruns = schedule.overruns
         skipped = schedule.finish(end)
-        queued = self._queued()
+        overran = schedule.overruns > overruns
+        queued = self._queued(overran)
         cause = None
-        if schedule.overruns > overruns:
-            if queued is not None and self.steal is not None:
-                queued += self.steal.since_mark_s()
+        if overran:
             cause = stats.stages.overrun(start - deadline, skipped, stats.gc.total_s - collected,
                                          queued)
         else:
-            if self.steal is not None:
-                self.steal.mark()
             stats.stages.next_cycle()
         reason = self.watchdog.check(end - start, cause)
         if reason is not None:
@@ -277,16 +274,24 @@ class Runtime:
             return inputs
         return inputs._replace(host_s=self.station_processes.waited_s())
 
-    def _queued(self) -> float | None:
-        """The cycle thread's run-queue wait since the last cycle ended (its wait and itself),
-        None where the kernel does not say; 0 in virtual time, where nothing is the host's."""
+    def _queued(self, overran: bool) -> float | None:
+        """The cycle thread's time kept from the CPU since the last cycle ended (its wait and
+        itself): its run-queue wait, and for a cycle that overran the hypervisor's steal of its
+        CPU too (the raw steal read every cycle, parsed only then); None where the kernel does
+        not say; 0 in virtual time, where nothing is the host's."""
         if self.run_queue is None:
             return 0.0
+        stolen = 0.0
+        if self.steal is not None:
+            if overran:
+                stolen = self.steal.since_mark_s()
+            else:
+                self.steal.mark()
         if self._queued_at is None:
             return None
         now = self.run_queue.wait_s()
         queued, self._queued_at = now - self._queued_at if now is not None else None, now
-        return queued
+        return queued + stolen if queued is not None else None
 
     def _take_commands(self, slot: int) -> Batch:
         batch = self.inbox.take() if self.inbox is not None else Batch([], [], 0)
