@@ -253,12 +253,18 @@ def test_a_hand_off_that_encodes_in_the_cycle_makes_check_fail_naming_it(monkeyp
 
 
 def test_a_foxglove_view_that_holds_the_interpreter_makes_check_fail(monkeypatch):
-    """The live view's server given a Python thread of its own that holds the interpreter 2 ms
-    in every 3 (as a server pushing in pure Python on its own schedule would), on purpose: the
-    bridge's cycles wait for it and the view's target names it."""
+    """The live view's server given a Python thread of its own that holds the interpreter 4 ms
+    in every 5 (as a server pushing in pure Python on its own schedule would), on purpose: the
+    bridge's cycles wait for it and the view's target names it. The thread holds it in a C
+    call that keeps the interpreter and sleeps (libc's ``usleep`` through ``ctypes.PyDLL``),
+    not by spinning: a spinning holder beside busy processes gets little CPU and holds the
+    interpreter little, and the break would not be the one meant."""
+    import ctypes
     import threading
 
     import foxglove
+
+    keeps_the_interpreter = ctypes.PyDLL(None)
 
     started = foxglove.start_server
 
@@ -271,9 +277,7 @@ def test_a_foxglove_view_that_holds_the_interpreter_makes_check_fail(monkeypatch
 
         def hold(self):
             while not self.stopping.wait(0.001):
-                until = time.perf_counter() + 0.002
-                while time.perf_counter() < until:
-                    pass
+                keeps_the_interpreter.usleep(4000)
 
         def stop(self):
             self.stopping.set()

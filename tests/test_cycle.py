@@ -271,6 +271,24 @@ def test_an_overrun_is_owed_to_its_stage_or_to_the_host(monkeypatch, stage, wall
     assert report[stage]["cpu_max_us"] == pytest.approx(cpu * 1e6)
 
 
+def test_the_first_cycle_has_no_wait_before_it_to_excuse(monkeypatch):
+    """The run's first cycle woke 11 ms late with the run-queue figures on: there is no end of
+    a cycle before it to take its wait from, so none of the lateness is the host's (wake),
+    whatever the figures of its stages say."""
+    import hil.loop.stats as cycle_mod
+
+    fake = FakeTimes()
+    monkeypatch.setattr(cycle_mod, "time", fake)
+    times = cycle_mod.StageTimes(lambda: b"0 5000000000 3\n")
+    for name in cycle_mod.STAGES:
+        times.enter(name)
+        fake.spend(0.0001, 0.0001)
+    times.end_cycle()
+    times.settle()
+    assert times.overrun(11 * MS) == "wake"
+    assert times.last_host_s == 0.0
+
+
 def test_the_steal_a_stage_is_excused_is_capped_at_the_time_it_was_not_seen_running(
         monkeypatch):
     """A stage that ran 100 ms of its 400 ms, on its CPU throughout, with a steal figure that

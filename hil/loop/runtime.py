@@ -352,8 +352,6 @@ class Runtime:
             cause = stats.stages.overrun(e.start_late, e.skipped, e.collecting, e.stolen)
             if cause == HOST and self._in_outage:  # slots not asked, no more than the host's
                 self._outage_held_s += min(e.skipped * self.period, stats.stages.last_host_s)
-        else:
-            stats.stages.next_cycle()
         reason = self.watchdog.check(e.cycle_s, cause)
         if reason is not None:
             self.pending.append(Fault(reason))

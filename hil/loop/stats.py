@@ -3,6 +3,8 @@ every overrun (the host, the garbage collector, the device, or a stage of the br
 
 from __future__ import annotations
 
+import array
+import itertools
 import time
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -16,15 +18,21 @@ from hil.loop.schedule import Schedule
 
 
 class Samples:
-    """The last ``capacity`` values of a per-cycle figure, in a preallocated ring."""
+    """The last ``capacity`` values of a per-cycle figure, in a preallocated ring.
+
+    The ring is an ``array.array`` with a NumPy view on the same memory: a cycle adds a dozen
+    values, and a Python float stored into an ``array`` costs half what it costs into a NumPy
+    array (no scalar conversion), while the percentiles read the view without a copy."""
 
     def __init__(self, capacity: int = 1 << 16) -> None:
-        self._data: npt.NDArray[np.float64] = np.zeros(capacity)
+        self._ring = array.array("d", bytes(8 * capacity))
+        self._capacity = capacity
+        self._data: npt.NDArray[np.float64] = np.frombuffer(self._ring, dtype=np.float64)
         self._n = 0
         self.max = 0.0
 
     def add(self, value: float) -> None:
-        self._data[self._n % len(self._data)] = value
+        self._ring[self._n % self._capacity] = value
         self._n += 1
         if value > self.max:
             self.max = value
@@ -112,6 +120,10 @@ WAKE = "wake"
 waiting for the CPU (another thread of the bridge holding the interpreter, or no figures)."""
 
 
+Mark = tuple[str | None, float, float, bytes | None]
+"""A stage's start (None: the cycle's end): its name, wall and CPU time, schedstat raw."""
+
+
 class StageSpan(NamedTuple):
     """One stage of one cycle, as the thread lived it."""
 
@@ -167,13 +179,12 @@ class StageTimes:
         self.last_host_s = 0.0
         """Of the last overrun, the time the host's figures explain (its late wake-up's
         run-queue wait and its stages' host shares)."""
-        self._marks: list[tuple[str | None, float, float, bytes | None]] = []
+        self._marks: list[Mark] = []
         """This cycle's marks: (the stage that starts, None at the end; wall, CPU, schedstat)."""
-        self._ended: Scheduled | None = None
-        """The scheduler statistics at the end of the last settled cycle."""
-        self._wait_queued: float | None = None
-        """The run-queue wait from the end of the last cycle to this one's first stage."""
-        self._cycle: dict[str, StageSpan] = {}
+        self._settled: list[Mark] = []
+        """The settled cycle's marks, parsed only if it overran (``spans``)."""
+        self._ended: bytes | None = None
+        """The scheduler statistics, raw, at the end of the cycle before the settled one."""
 
     def enter(self, name: str) -> None:
         self._marks.append((name, time.perf_counter(), time.thread_time(), self.probe()))
@@ -182,23 +193,34 @@ class StageTimes:
         self._marks.append((None, time.perf_counter(), time.thread_time(), self.probe()))
 
     def settle(self) -> None:
-        """The marked cycle's stages: their samples, and their spans for ``overrun``."""
+        """The marked cycle's stages: their samples; their spans wait for ``overrun`` (on
+        the usual cycle, on time, the scheduler statistics are never parsed)."""
         marks, self._marks = self._marks, []
         if not marks:
             return
+        if self._settled:
+            self._ended = self._settled[-1][3]
+        self._settled = marks
+        wall, cpu = self.wall, self.cpu
+        for (name, t0, c0, _), (_, t1, c1, _) in itertools.pairwise(marks):
+            if name is not None:
+                wall[name].add(t1 - t0)
+                cpu[name].add(c1 - c0)
+
+    def spans(self) -> tuple[dict[str, StageSpan], float | None]:
+        """The settled cycle's stages as its thread lived them, and its thread's run-queue
+        wait from the end of the cycle before to its first stage (the late wake-up's)."""
+        marks = self._settled
+        if not marks:
+            return {}, None
         scheds = [scheduled(raw) for *_, raw in marks]
-        self._wait_queued = _queued(self._ended, scheds[0])
-        self._cycle = {}
+        spans = {}
         for (name, t0, c0, _), (_, t1, c1, _), s0, s1 in zip(
                 marks, marks[1:], scheds, scheds[1:], strict=False):
-            if name is None:
-                continue
-            wall, used = t1 - t0, c1 - c0
-            self.wall[name].add(wall)
-            self.cpu[name].add(used)
-            kept = s0 is not None and s1 is not None and s0.timeslices == s1.timeslices
-            self._cycle[name] = StageSpan(wall, used, _queued(s0, s1), kept)
-        self._ended = scheds[-1]
+            if name is not None:
+                kept = s0 is not None and s1 is not None and s0.timeslices == s1.timeslices
+                spans[name] = StageSpan(t1 - t0, c1 - c0, _queued(s0, s1), kept)
+        return spans, _queued(scheduled(self._ended), scheds[0])
 
     def overrun(self, lateness: float, skipped: int = 0, collecting: float = 0.0,
                 stolen: float | None = None) -> str:
@@ -206,10 +228,10 @@ class StageTimes:
         made the schedule skip; return the cause. ``collecting``: the garbage collector's pauses
         from the wait for this cycle to its end; ``stolen``: the hypervisor's steal of the
         thread's CPU over the cycle's work (None where it cannot be told)."""
-        cycle, self._cycle = self._cycle, {}
+        cycle, wait_queued = self.spans()
         work = sum(span.wall for span in cycle.values())
         late = max(lateness, 0.0)
-        late_host = min(self._wait_queued or 0.0, late)
+        late_host = min(wait_queued or 0.0, late)
         host = {}
         stolen_left = stolen or 0.0
         for name, span in cycle.items():
@@ -231,9 +253,6 @@ class StageTimes:
         self.overruns_by_cause[cause] = self.overruns_by_cause.get(cause, 0) + 1
         self.skipped_by_cause[cause] = self.skipped_by_cause.get(cause, 0) + skipped
         return cause
-
-    def next_cycle(self) -> None:
-        self._cycle = {}
 
     def report(self, last: int | None = None) -> dict[str, dict[str, float]]:
         us = 1e6
