@@ -99,14 +99,55 @@ def test_half_open_plc_is_left_after_a_bounded_number_of_timeouts(plc):
     d.activate()
     images = cycles(d, 2.0, OUT)
     assert not any(i.ok for i in images)
-    # the check of the map at each connect times out: that connection is closed at once
-    assert "no reply within 20 ms" in images[0].fault
-    assert all("reconnect in" in i.fault for i in images[1:])
-    # reconnected again and again, the gaps growing to the cap (20, 40, 80, 160 ms) plus the
-    # timeouts before each close
+    # the check of the map at each connect times out, and is asked again the next cycles on
+    # that connection; it is closed after MAX_TIMEOUTS in a row (give_up_s 0 here), the first
+    # of them the activation's
+    faults = [i.fault for i in images]
+    assert "no reply within 20 ms" in faults[0] and "reconnect in" not in faults[0]
+    closed = f"({MAX_TIMEOUTS} timeouts in a row): connection closed"
+    first_close = next(n for n, f in enumerate(faults) if closed in f)
+    assert first_close == MAX_TIMEOUTS - 2, faults[:first_close + 1]
+    assert all("reconnect in" not in f for f in faults[:first_close])
+    assert not any(r.function not in (1, 2, 3, 4) for r in server.requests)  # nothing written
+    # reconnected again and again, each gap the connection's checks (their timeouts and the
+    # cycles between) and a backoff delay growing to the cap (20, 40, 80, 160 ms): the gaps
+    # grow by 140 ms (100 allowed, for the host's delays of the cycles)
     assert server.connections >= 4
     gaps = [b - a for a, b in zip(server.connected_at, server.connected_at[1:], strict=False)]
-    assert max(gaps) > 2 * min(gaps)
+    assert max(gaps) - min(gaps) > 0.1, gaps
+    d.shutdown()
+
+
+@pytest.mark.parametrize("pipelined", [False, True])
+def test_a_check_answered_late_keeps_its_connection_and_is_asked_again(plc, pipelined):
+    """A station process that accepts the connection and answers its first request 60 ms late
+    (3x the timeout: waiting for the CPU of a busy host): the check times out, the connection
+    is kept, and the next cycle's check passes on it; no backoff, no new connection, nothing
+    written before the check passed. Closed on the timeout (as it once was), the connection
+    waited out a backoff delay, and the checks of the next ones timed out as well."""
+    state = {"late_s": 0.06}
+
+    def script(req):
+        if state["late_s"]:
+            time.sleep(state["late_s"])
+            state["late_s"] = 0.0
+        return [good_reply(req, registers={0: 55})]
+
+    server = plc(script)
+    d, _ = device_for(server, *([PIPELINED] if pipelined else []))
+    d.activate()
+    assert not d.checked and "no reply within 20 ms" in (d.fault or "")
+    d.write(OUT)  # unchecked: not written
+    assert not any(r.function in (15, 16) for r in server.requests)
+    time.sleep(PERIOD_S)
+    checking = d.read()
+    assert not checking.ok and checking.fault == f"connected to {d.where} again"
+    assert d.checked
+    image = d.read()
+    assert image.ok and image.positions["x"].raw == 55
+    d.write(OUT)
+    assert server.connections == 1
+    assert d.backoff.failures == 0
     d.shutdown()
 
 

@@ -23,7 +23,9 @@ with ``ok`` False and the fault named; whether it stops the process is the progr
   area and the address (the map does not fit this PLC); every other code, and 2 or 3 later, is
   a device fault.
 
-Each connection is checked before use: every read area once, and the coil span by FC 1.
+Each connection is checked before use: every read area once, and the coil span by FC 1; a
+check that times out keeps the connection, unchecked and unwritten, and is asked again the next
+cycle (``hil.station.connected``).
 
 With ``modbus.pipeline = true`` the three reads go out in one TCP segment and their replies are
 taken in order, and so do the writes, whose replies are taken with the next cycle's reads (an

@@ -4,12 +4,16 @@ What every such driver does the same way lives here, once: connect and check the
 before it is used (a refusal on the first connection is a configuration error, on a later one
 a fault); a request that times out keeps the connection, so a reply late from a busy host is
 still taken, until the peer has been silent for ``give_up_s`` and at least ``MAX_TIMEOUTS``
-timeouts in a row; a lost connection is closed and a new one tried once the backoff delay has
-passed (``hil.station.backoff``), a cycle that connects doing nothing else; the delay starts
-again only after a whole good read. Faults never raise out of ``read``/``write``: the last
-image comes back with ``ok`` False and the fault named. A driver says how to connect and
-check (its link and ``_probe``), what a read asks and how its reply becomes the image, and how
-the outputs are written.
+timeouts in a row. The check is requests too: one that times out keeps the connection,
+unchecked, and the next cycle checks again (a station process that accepted the connection and
+waits for the CPU of a busy host answers a moment later; closed, the connection would wait out
+a backoff delay, and a few of those in a row are longer than ``io_fault_after_ms``: a stall of
+the host made a fault that waits for an operator). A lost connection is closed and a new one
+tried once the backoff delay has passed (``hil.station.backoff``), a cycle that connects or
+checks doing nothing else; the delay starts again only after a whole good read. Faults never
+raise out of ``read``/``write``: the last image comes back with ``ok`` False and the fault
+named. A driver says how to connect and check (its link and ``_probe``), what a read asks and
+how its reply becomes the image, and how the outputs are written.
 """
 
 from __future__ import annotations
@@ -77,6 +81,8 @@ class ConnectedDevice(Device, Generic[Reply]):
         self.fault: str | None = None
         self.failures = 0
         self.timeouts_in_a_row = 0
+        self.checked = False
+        """The connection's check passed (a connection is used only then)."""
         self._last = InputImage({}, {}, {}, ok=False, fault="not read yet")
 
     @property
@@ -129,12 +135,24 @@ class ConnectedDevice(Device, Generic[Reply]):
     # --- connection -------------------------------------------------------------------
 
     def _connect(self, now: float, first: bool = False) -> bool:
-        """Connect and check the connection; False (fault recorded, the connection closed: an
-        unchecked one is never used) if it fails. A refusal on the first connection is a
-        configuration error."""
+        """Connect and check the connection; False (fault recorded) if either fails: a failed
+        connect is lost, a check that timed out is kept unchecked (``_check``)."""
         self._forget()
+        self.checked = False
         try:
             self.link.connect()
+        except DeviceOperationError as exc:
+            self._lost(exc, now)
+            return False
+        self.timeouts_in_a_row = 0
+        return self._check(now, first)
+
+    def _check(self, now: float, first: bool = False) -> bool:
+        """Check the connection before it is used; False (fault recorded) if the check fails.
+        A refusal on the first connection is a configuration error, on a later one a lost
+        connection; a timeout is a request's (``_fail``): the connection is kept, unchecked,
+        until the peer has been silent for ``give_up_s``."""
+        try:
             self._probe()
         except self.refusals as exc:
             self.link.close()
@@ -143,13 +161,15 @@ class ConnectedDevice(Device, Generic[Reply]):
             self._lost(DeviceOperationError(str(exc)), now)
             return False
         except DeviceOperationError as exc:
-            self._lost(exc, now)
+            self._fail(exc, now)
             return False
+        self.checked = True
         self.timeouts_in_a_row = 0
         return True
 
     def _lost(self, exc: DeviceOperationError, now: float) -> None:
         self._forget()
+        self.checked = False
         self.failures += 1
         self.fault = str(exc)
         self.timeouts_in_a_row = 0
@@ -175,10 +195,14 @@ class ConnectedDevice(Device, Generic[Reply]):
 
     def _read(self) -> InputImage:
         now = self._cycle_start()
-        if not self.link.connected:
-            # a cycle that connects only connects and checks: the read comes next cycle, so
-            # a reconnect costs no more of a cycle than a read does
-            if self.backoff.due(now) and self._connect(now):
+        if not self.link.connected or not self.checked:
+            # a cycle that connects or checks does nothing else: the read comes next cycle,
+            # so a reconnect costs no more of a cycle than a read does
+            if self.link.connected:
+                checked = self._check(now)
+            else:
+                checked = self.backoff.due(now) and self._connect(now)
+            if checked:
                 self.fault = f"connected to {self.where} again"
             return self._faulted()
         try:
@@ -202,7 +226,7 @@ class ConnectedDevice(Device, Generic[Reply]):
         return last._replace(ok=False, fault=fault)
 
     def _write(self, outputs: OutputImage) -> None:
-        if not self.link.connected:
+        if not self.link.connected or not self.checked:
             return
         try:
             self._write_outputs(outputs)

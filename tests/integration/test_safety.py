@@ -54,17 +54,26 @@ class Station:
     """How the bridge names the emulator it starts."""
     silent: str
     """The device fault a half-open PLC at ``{port}`` gives (a regular expression)."""
+    left: str
+    """What the bridge says as it leaves that connection for a new one (a regular expression):
+    over Modbus/TCP the kernel accepts for the PLC, and the check's requests are kept waiting
+    on the connection as any request's are, until the PLC has been silent for
+    ``hil.station.connected.GIVE_UP_S``; S7 communication's connect already needs the PLC's
+    answer (its ISO connection confirm)."""
 
 
 STATIONS = [
     # the default profile's request timeout: its I/O budget, 80 % of the 10 ms cycle
     pytest.param(Station((), "modbus.port", "S7 emulator",
-                         r"device fault: FC2 address 0 count 16: no reply within 8 ms "
-                         r"\(reconnect in \d+ ms\); valves safe"), id="modbus"),
+                         r"device fault: FC2 address 0 count 16: no reply within 8 ms; "
+                         r"valves safe",
+                         r"no reply within 8 ms; silent for 1\d{4} ms \(\d+ timeouts in a "
+                         r"row\): connection closed"), id="modbus"),
     # each step of a connection within the I/O budget: 80 % of the 10 ms cycle
     pytest.param(Station(("--profile", S7COMM), "s7.port", "S7comm emulator",
                          r"device fault: connect to 127\.0\.0\.1:{port}: no ISO connection "
-                         r"confirm within 8 ms \(reconnect in \d+ ms\); valves safe"),
+                         r"confirm within 8 ms \(reconnect in \d+ ms\); valves safe",
+                         r"no ISO connection confirm within 8 ms \(reconnect in \d+ ms\)"),
                  id="s7comm"),
 ]
 
@@ -289,7 +298,7 @@ def test_a_half_open_plc_is_left_named_and_retried(tmp_path, procs, station):
     port = int(server.stdout.readline().rsplit(":", 1)[1])
     started = time.monotonic()
     r = subprocess.run([*HIL, "run", *station.profile, "--out", str(tmp_path), "--no-plots",
-                        "--timeout", "10", "--set", "station.start_emulator=false", "--set",
+                        "--timeout", "14", "--set", "station.start_emulator=false", "--set",
                         f"{station.port_key}={port}"], capture_output=True, text=True, timeout=60)
     elapsed = time.monotonic() - started
     server.kill()
@@ -297,10 +306,12 @@ def test_a_half_open_plc_is_left_named_and_retried(tmp_path, procs, station):
                    if line.startswith("connection")]
     assert r.returncode == 1, r.stdout + r.stderr
     assert "Traceback" not in r.stdout + r.stderr
-    assert len(connections) >= 3, connections
+    assert len(connections) >= 2, connections
     assert re.search(station.silent.replace("{port}", str(port)), r.stdout), r.stdout
+    journal = (tmp_path / "journal.jsonl").read_text()
+    assert re.search(station.left, journal), journal[-2000:]
     assert r.stderr.strip().splitlines()[-1].startswith("hil run: ended in FAULT: device: ")
-    assert elapsed < 30
+    assert elapsed < 40
 
 
 def test_a_crash_inside_a_cycle_ends_the_run_safely_in_one_line(tmp_path, procs):
