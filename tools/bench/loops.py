@@ -124,44 +124,21 @@ def sleep_until(profile: Profile, cycles: int, into: LoopRun) -> None:
     """Absolute deadlines, ``time.sleep(deadline - now)``, no spin; an overrun goes on with
     the next slot still ahead. For ``cycles`` slots, as the runtime's block (a slot skipped
     is not run again)."""
-    period = profile.cycle.period_s
-    into.timer_slack_lowered &= lower_timer_slack()
-    clock, sleep, cpu = time.perf_counter, time.sleep, time.thread_time
-    lateness: list[float] = []
-    slots: list[int] = []
-    with GcPauses():
-        t0 = clock() + period
-        slot = 0
-        cpu_first = cpu_last = cpu()
-        while slot < cycles:
-            cpu_last = cpu()
-            deadline = t0 + slot * period
-            remaining = deadline - clock()
-            if remaining > 0:
-                sleep(remaining)
-            woke = clock()
-            lateness.append(woke - deadline)
-            slots.append(slot)
-            work()
-            end = clock()
-            into.busy.append(end - woke)
-            if end <= deadline + period:
-                slot += 1
-            else:
-                ahead = math.ceil((end - t0) / period)
-                into.skipped += min(ahead, cycles) - slot - 1  # the block's slots only
-                slot = ahead
-    into.cpu(cpu_first, cpu_last, len(lateness) - 1)
-    into.lateness += lateness
-    into.drift(lateness, slots, period)
+    absolute_deadlines(profile, cycles, into, spin_s=0.0)
 
 def sleep_then_spin(profile: Profile, cycles: int, into: LoopRun) -> None:
     """The least a sleep-then-spin loop does: absolute deadlines, sleep until ``spin_s``
     before, spin the rest; an overrun goes on with the next slot still ahead. For ``cycles``
     slots, as the runtime's block."""
-    period, spin_s = profile.cycle.period_s, profile.cycle.spin_s
+    absolute_deadlines(profile, cycles, into, spin_s=profile.cycle.spin_s)
+
+def absolute_deadlines(profile: Profile, cycles: int, into: LoopRun, spin_s: float) -> None:
+    """The loop of both: sleep until ``spin_s`` before each deadline, then (``spin_s`` > 0)
+    spin to it, and do the work."""
+    period = profile.cycle.period_s
     into.timer_slack_lowered &= lower_timer_slack()
     clock, sleep, cpu = time.perf_counter, time.sleep, time.thread_time
+    spins = spin_s > 0
     lateness: list[float] = []
     slots: list[int] = []
     with GcPauses():
@@ -174,14 +151,15 @@ def sleep_then_spin(profile: Profile, cycles: int, into: LoopRun) -> None:
             remaining = deadline - clock() - spin_s
             if remaining > 0:
                 sleep(remaining)
-            now = clock()
-            while now < deadline:
-                now = clock()
-            lateness.append(now - deadline)
+            woke = clock()
+            if spins:
+                while woke < deadline:
+                    woke = clock()
+            lateness.append(woke - deadline)
             slots.append(slot)
             work()
             end = clock()
-            into.busy.append(end - now)
+            into.busy.append(end - woke)
             if end <= deadline + period:
                 slot += 1
             else:
