@@ -433,7 +433,10 @@ def test_another_host_no_token_and_a_wrong_token_are_refused(tmp_path, procs):
                                             origin=origin, open_timeout=30) as ws:
             if first is not None:
                 ws.send(first)
-                ws.send(stop)
+                # the server may have closed on the first message already (a quick server, or a
+                # client the host held up): then the command is not even sent, unread either way
+                with contextlib.suppress(ConnectionClosed):
+                    ws.send(stop)
             assert closed_with(ws) == (4003, why), why
         server.wait_for(rf"refused GET '/ws' from 127\.0\.0\.1: {re.escape(why)}", 10)
     time.sleep(QUIET_S)
