@@ -177,8 +177,8 @@ class FakeTimes:
     """perf_counter and thread_time under the test's control."""
 
     def __init__(self):
-        self.wall = 0.0
-        self.cpu = 0.0
+        self.wall = 1000.0
+        self.cpu = 100.0  # a thread that has run a while: a difference taken as a sum shows
 
     def perf_counter(self):
         return self.wall

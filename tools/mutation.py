@@ -102,6 +102,7 @@ GROUPS = (
           ("tests/test_safe_state.py", "tests/test_station.py", "tests/test_device.py")),
     Group("loop", (Module("hil/loop/watchdog.py"), Module("hil/loop/schedule.py"),
                    Module("hil/loop/stats.py", ("StageSpan.host_s", "StageTimes.settle",
+                                                "StageTimes.spans",
                                                 "StageTimes.overrun", "_queued"))),
           ("tests/test_cycle.py", "tests/test_runtime.py")),
     Group("hmi", (Module("hil/cli/hmi/door.py"), Module("hil/cli/hmi/users.py"),
