@@ -222,6 +222,8 @@ LEFT, KEPT = False, True
         ("step", 2 * MS, 2 * MS, 0, KEPT, 11 * MS, 10 * MS, 0, 0, "host"),
         ("step", 2 * MS, 2 * MS, 0, KEPT, 11 * MS, 2 * MS, 0, 0, "wake"),
         ("step", 2 * MS, 2 * MS, 0, KEPT, 11 * MS, 0, 0, 20 * MS, "wake"),  # steal: no excuse
+        # the wait of the wake-up is the one before the first stage, not the first stage's too
+        ("read", 12 * MS, 0.1 * MS, 10 * MS, LEFT, 11 * MS, 0, 0, 0, "read"),
         # the hypervisor's steal of the CPU, only while the thread never left it
         ("step", 12 * MS, 1 * MS, 0, KEPT, 0, 0, 0, 11 * MS, "host"),   # stolen while it ran
         ("write", 125 * MS, 20 * MS, 0, KEPT, 0, 0, 0, 100 * MS, "host"),  # in a request too
