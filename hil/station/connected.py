@@ -93,6 +93,11 @@ class ConnectedDevice(Device, Generic[Reply]):
     def where(self) -> str:
         return self.link.where
 
+    @property
+    def usable(self) -> bool:
+        """Connected, and the connection's check passed."""
+        return self.checked and self.link.connected
+
     def _on_activate(self) -> None:
         self._connect(self._cycle_start(), first=True)
 
@@ -195,7 +200,7 @@ class ConnectedDevice(Device, Generic[Reply]):
 
     def _read(self) -> InputImage:
         now = self._cycle_start()
-        if not self.link.connected or not self.checked:
+        if not self.usable:
             # a cycle that connects or checks does nothing else: the read comes next cycle,
             # so a reconnect costs no more of a cycle than a read does
             if self.link.connected:
@@ -226,7 +231,7 @@ class ConnectedDevice(Device, Generic[Reply]):
         return last._replace(ok=False, fault=fault)
 
     def _write(self, outputs: OutputImage) -> None:
-        if not self.link.connected or not self.checked:
+        if not self.usable:
             return
         try:
             self._write_outputs(outputs)
