@@ -648,6 +648,14 @@ def one_after_another(window_s):
     return n
 
 
+def listen_overflows():
+    """The kernel's count of handshakes a full accept queue dropped (all listeners): a client
+    of a dropped one retries after 1 s, the signature of a backlog too short for a burst."""
+    with open("/proc/net/netstat") as f:
+        names, values = [line.split() for line in f if line.startswith("TcpExt:")][:2]
+    return int(values[names.index("ListenOverflows")])
+
+
 def post_login(port, person, password):
     body = urlencode({"user": person, "password": password}).encode()
     return request(port, "/login", {"Origin": f"http://127.0.0.1:{port}",
@@ -668,6 +676,7 @@ def test_guesses_sent_at_once_are_checked_no_faster_than_one_after_another(tmp_p
     port = int(server.wait_for(r"hmi on http://127\.0\.0\.1:(\d+)/ \(people log in", 30)
                .group(1))
     answers, lock, began = [], threading.Lock(), []
+    overflows = listen_overflows()
     ready = threading.Barrier(GUESSERS, action=lambda: began.append(time.monotonic()))
 
     def guesser(n):
@@ -706,7 +715,8 @@ def test_guesses_sent_at_once_are_checked_no_faster_than_one_after_another(tmp_p
     late = sorted(took for status, took, _ in answers if status == 429)
     print(f"{len(answers)} guesses in {ATTACK_S:g} s: {counted} checked (one after another "
           f"allows {allowed}), {statuses[429]} answered 429, in at most {late[-1]:.3f} s "
-          f"(median {late[len(late) // 2]:.3f} s)")
+          f"(median {late[len(late) // 2]:.3f} s); the kernel's accept queues overflowed "
+          f"{listen_overflows() - overflows} times meanwhile (any listener)")
     assert allowed - 1 <= counted <= allowed, counted
     assert statuses[401] == counted and statuses[429] == len(answers) - counted, statuses
     assert late[-1] < 1.0  # refused at once, never queued

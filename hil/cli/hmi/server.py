@@ -99,6 +99,14 @@ MAX_PAGES = 32
 HEARTBEAT_S = 5.0
 """The WebSocket's ping; a page that does not answer within half of it is dropped."""
 
+LISTEN_BACKLOG = 1024
+"""Connections the kernel completes for the HMI before the server has accepted them (capped by
+``net.core.somaxconn``). aiohttp's 128 is passed by a burst of logins sent at once: the kernel
+then drops the handshake's last packet and the client retries after its 1 s retransmission
+timeout, so an answer that is refused at once (429) arrives a second late. A burst larger than
+this waits for the kernel's retransmission, as any server's would.
+"""
+
 MAX_MESSAGE_BYTES = 4096
 """The longest message a page may send (a command is at most 256 bytes)."""
 
@@ -376,7 +384,8 @@ async def serve(args: argparse.Namespace, session: zenoh.Session, operator: Oper
     await runner.setup()
     context = tls_context(args.tls_certificate, args.tls_key) \
         if args.tls_certificate is not None else None
-    site = web.TCPSite(runner, listen.host, listen.port, ssl_context=context)
+    site = web.TCPSite(runner, listen.host, listen.port, ssl_context=context,
+                       backlog=LISTEN_BACKLOG)
     try:
         await site.start()
     except OSError as exc:
